@@ -1,0 +1,16 @@
+# @package _global_
+# Seconds-long runs for tests and smoke checks, through the real code path.
+scenario:
+  duration_s: 60.0
+generate:
+  episodes: 6
+predictor:
+  hidden: 8
+  window: 3
+train:
+  epochs: 2
+  batch_size: 8
+evaluate:
+  episodes: 2
+metrics:
+  t0_s: 20.0

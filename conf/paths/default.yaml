@@ -1,0 +1,2 @@
+dataset: data/leader.parquet
+model: data/models/gru.pt

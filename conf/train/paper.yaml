@@ -1,0 +1,12 @@
+# The paper's MATLAB training settings ported to PyTorch (MATH §6).
+epochs: 5
+lr: 1.0e-3
+lr_step: 2          # piecewise: x lr_gamma every lr_step epochs (stepped per epoch)
+lr_gamma: 0.1
+batch_size: 16
+drop_last: true
+clip: 1.0           # per-parameter L2 gradient threshold ('l2norm')
+weight_decay: 1.0e-4
+shuffle: true       # one seeded shuffle ('once')
+single_trajectory: false
+train_fraction: 0.8

@@ -1,0 +1,1 @@
+"""Leader-state estimators (DESIGN §5) and their Kalman-filter backends."""

@@ -1,0 +1,44 @@
+"""Resolve estimator names to strategies once, before the time loop (DESIGN §3)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from uuvgrukf.config import Config, Transition
+from uuvgrukf.estimators.base import Estimator, Ideal, Stacked
+from uuvgrukf.estimators.kf_backends import make_backend
+from uuvgrukf.estimators.strategies import MODES, Hold, KalmanFamily, Predictor
+from uuvgrukf.kernels.kalman import transition_matrix
+
+
+def _diag4(v: list[float]) -> np.ndarray:
+    """Expand (position, angle, speed, rate) values to the 10 features of X = [eta; eta_dot]."""
+    pos, ang, spd, rate = v
+    return np.array([pos] * 3 + [ang] * 2 + [spd] * 3 + [rate] * 2, dtype=float)
+
+
+def r_true(cfg: Config) -> np.ndarray:
+    """R for a received packet: the positioning-noise covariance, or the near-reset R_true (MATH §7)."""
+    if cfg.channel.noise is not None:
+        return np.diag(np.maximum(_diag4(cfg.channel.noise) ** 2, _diag4(cfg.kalman.r_true)))
+    return np.diag(_diag4(cfg.kalman.r_true))
+
+
+def build_estimator(cfg: Config, names: list[str], episodes: int, predictor: Predictor | None) -> Estimator:
+    """A :class:`Stacked` estimator whose block for ``names[i]`` serves rows ``i * episodes ... + episodes``."""
+    rows = {n: np.arange(i * episodes, (i + 1) * episodes) for i, n in enumerate(names)}
+    blocks: list[tuple[Estimator, np.ndarray]] = []
+    if "ideal" in rows:
+        blocks.append((Ideal(), rows["ideal"]))
+    if "hold" in rows:
+        blocks.append((Hold(), rows["hold"]))
+    kalman = [n for n in names if n in MODES]
+    if kalman:
+        k = cfg.kalman
+        A = transition_matrix(cfg.scenario.dt)
+        Q = np.diag(_diag4(k.q if k.transition is Transition.kinematic else k.q_cv))
+        backend = make_backend(k.backend.value, A=A, Q=Q, transition=k.transition.value, dt=cfg.scenario.dt)
+        modes = [n for n in kalman for _ in range(episodes)]
+        family = KalmanFamily(modes, backend, P0=k.p0 * np.eye(10), R_true=r_true(cfg), predictor=predictor)
+        blocks.append((family, np.concatenate([rows[n] for n in kalman])))
+    return Stacked(blocks)

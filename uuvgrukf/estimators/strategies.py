@@ -1,0 +1,128 @@
+"""The lossy-link estimators of DESIGN §5: ``hold``, and the Kalman family ``kf``, ``gru``, ``gru_kf``.
+
+The Kalman family shares one belief layout and one step, so a batch that stacks ``kf``, ``gru`` and
+``gru_kf`` rows makes one KF predict, one KF update and at most one GRU call per step:
+
+    k >= 1:            predict (Variant B by default)
+    broadcast, received:  update with z = packet, R_true            (every mode)
+    broadcast, lost:      kf:      nothing (predict only)
+                          gru:     X_hat := GRU prediction, P := R_gru   (the paper's "GRU-only")
+                          gru_kf:  update with z = GRU prediction, R_gru (the paper's method)
+                          (until the history holds enough samples: predict only)
+    broadcast:            nu_hat := J^-1(eta_hat) eta_hat_dot; push the packet (received) or the
+                          estimate after the update (lost) into the follower's history
+
+Shapes: belief x ``(B, F, 10)``, P ``(B, F, 10, 10)``, nu ``(B, F, 5)``, history ``(B, F, L, 10)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Protocol
+
+import numpy as np
+
+from uuvgrukf.estimators.base import StepInputs
+from uuvgrukf.estimators.kf_backends import KFBackend
+from uuvgrukf.kernels.kalman import nu_from_state
+
+MODES = ("kf", "gru", "gru_kf")
+
+
+class Predictor(Protocol):
+    """What the GRU estimators need from a trained model (``uuvgrukf.stages.train.load_predictor``)."""
+
+    history_length: int
+    r_gru: np.ndarray  # (10,) floored per-feature variances
+
+    def predict(self, histories: np.ndarray) -> np.ndarray: ...  # (M, L, 10) -> (M, 10)
+
+
+class Hold:
+    """Zero-order hold of the last received packet (starts from the leader's known initial state)."""
+
+    name = "hold"
+
+    def init(self, leader0: np.ndarray, n_followers: int) -> np.ndarray:
+        return np.repeat(leader0[:, None, :], n_followers, axis=1)
+
+    def step(self, state: np.ndarray, inputs: StepInputs) -> tuple[np.ndarray, np.ndarray]:
+        if inputs.broadcast:
+            state = np.where(inputs.received[..., None], inputs.packet, state)
+        return state, state
+
+
+@dataclass(frozen=True)
+class KalmanBelief:
+    x: np.ndarray
+    P: np.ndarray
+    nu: np.ndarray
+    history: np.ndarray  # last L broadcast-spaced samples, oldest first
+    count: np.ndarray  # (B, F) samples in the history so far (saturates at L)
+
+
+class KalmanFamily:
+    """``kf`` / ``gru`` / ``gru_kf`` rows in one block; ``modes[b]`` names row b's mode."""
+
+    name = "kalman"
+
+    def __init__(
+        self,
+        modes: list[str],
+        backend: KFBackend,
+        P0: np.ndarray,
+        R_true: np.ndarray,
+        predictor: Predictor | None = None,
+    ) -> None:
+        unknown = sorted(set(modes) - set(MODES))
+        if unknown:
+            raise ValueError(f"unknown Kalman-family mode {unknown[0]!r}")
+        self.modes = np.asarray(modes)
+        self.is_gru = (self.modes == "gru")[:, None]
+        self.is_gru_kf = (self.modes == "gru_kf")[:, None]
+        self.uses_gru = bool((self.is_gru | self.is_gru_kf).any())
+        if self.uses_gru and predictor is None:
+            raise ValueError("the gru and gru_kf modes need a predictor")
+        self.backend, self.P0, self.R_true, self.predictor = backend, P0, R_true, predictor
+        self.L = predictor.history_length if predictor is not None else 1
+        self.R_gru = np.diag(predictor.r_gru) if predictor is not None else None
+
+    def init(self, leader0: np.ndarray, n_followers: int) -> KalmanBelief:
+        B = leader0.shape[0]
+        x = np.repeat(leader0[:, None, :], n_followers, axis=1)
+        return KalmanBelief(
+            x=x,
+            P=np.broadcast_to(self.P0, (B, n_followers, 10, 10)).copy(),
+            nu=nu_from_state(x),
+            history=np.zeros((B, n_followers, self.L, 10)),
+            count=np.zeros((B, n_followers), dtype=np.int64),
+        )
+
+    def step(self, b: KalmanBelief, inputs: StepInputs) -> tuple[KalmanBelief, np.ndarray]:
+        x, P = b.x, b.P
+        if inputs.k >= 1:
+            x, P = self.backend.predict(x, P, b.nu)
+        if not inputs.broadcast:
+            return replace(b, x=x, P=P), x
+        received = inputs.received
+        x, P = self.backend.update(x, P, inputs.packet, received, self.R_true)
+        if self.uses_gru:
+            x, P = self._lost_with_gru(b, x, P, ~received & (b.count >= self.L))
+        sample = np.where(received[..., None], inputs.packet, x)
+        history = np.concatenate([b.history[:, :, 1:], sample[:, :, None]], axis=2)
+        count = np.minimum(b.count + 1, self.L)
+        return KalmanBelief(x=x, P=P, nu=nu_from_state(x), history=history, count=count), x
+
+    def _lost_with_gru(
+        self, b: KalmanBelief, x: np.ndarray, P: np.ndarray, ready: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        need = ready & (self.is_gru | self.is_gru_kf)
+        if not need.any():
+            return x, P
+        z = x.copy()
+        z[need] = self.predictor.predict(b.history[need])  # one call for every follower that needs it
+        x, P = self.backend.update(x, P, z, need & self.is_gru_kf, self.R_gru)  # GRU-KF
+        hard = (need & self.is_gru)[..., None]  # GRU-only: hard replacement
+        x = np.where(hard, z, x)
+        P = np.where(hard[..., None], self.R_gru, P)
+        return x, P

@@ -1,0 +1,307 @@
+"""The paper's MATLAB ``trainingOptions`` ported to PyTorch line by line (MATH §6), and online prediction.
+
+adam, InitialLearnRate 1e-3, piecewise x0.1 every 2 epochs, MiniBatchSize 16 (last partial batch dropped),
+GradientThreshold 1 with 'l2norm' (per parameter), L2Regularization 1e-4 on weights, Shuffle 'once',
+regressionLayer half-MSE.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import sys
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+
+from uuvgrukf.config import Features, PredictorConfig, TrainConfig
+from uuvgrukf.errors import UserError
+from uuvgrukf.kernels.kinematics import wrap_angle
+from uuvgrukf.predictor.features import N_STATE, Normaliser, decode, encode, history_length
+from uuvgrukf.predictor.model import GRUPredictor
+from uuvgrukf.streams import Streams
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class TrainHistory:
+    """Per-epoch record of one training run."""
+
+    lr: list[float] = field(default_factory=list)  # learning rate used during each epoch
+    train_loss: list[float] = field(default_factory=list)  # mean half-MSE over the epoch's batches
+    val_loss: list[float] = field(default_factory=list)  # half-MSE on the validation windows after the epoch
+    batches_per_epoch: int = 0
+    n_train: int = 0
+    n_val: int = 0
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def half_mse(y: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    """MATLAB ``regressionLayer``: 0.5 * sum over responses of (y - t)^2, averaged over the mini-batch."""
+    return 0.5 * ((y - t) ** 2).sum(dim=1).mean()
+
+
+def param_groups(model: torch.nn.Module, weight_decay: float) -> list[dict]:
+    """Two Adam groups: coupled L2 on weight tensors, none on biases (MATLAB BiasL2Factor 0)."""
+    decay = [p for n, p in model.named_parameters() if "weight" in n.rsplit(".", 1)[-1]]
+    no_decay = [p for n, p in model.named_parameters() if "weight" not in n.rsplit(".", 1)[-1]]
+    return [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
+
+
+def clip_per_parameter(params: list[torch.nn.Parameter], clip: float) -> None:
+    """MATLAB 'l2norm': rescale each parameter's gradient separately to norm <= clip (not the joint norm)."""
+    for p in params:
+        torch.nn.utils.clip_grad_norm_([p], clip)
+
+
+def batch_order(n: int, cfg: TrainConfig, generator: torch.Generator) -> list[torch.Tensor]:
+    """Index batches, the same every epoch: one seeded permutation ('once'), then a fixed order."""
+    order = torch.randperm(n, generator=generator) if cfg.shuffle else torch.arange(n)
+    n_batches = n // cfg.batch_size if cfg.drop_last else math.ceil(n / cfg.batch_size)
+    return [order[i * cfg.batch_size:(i + 1) * cfg.batch_size] for i in range(n_batches)]
+
+
+def _evaluate_loss(model: torch.nn.Module, x: torch.Tensor, y: torch.Tensor) -> float:
+    if len(x) == 0:
+        return float("nan")
+    model.eval()
+    with torch.no_grad():
+        loss = float(half_mse(model(x), y))
+    model.train()
+    return loss
+
+
+def train_model(
+    model: torch.nn.Module,
+    x: torch.Tensor,
+    y: torch.Tensor,
+    x_val: torch.Tensor,
+    y_val: torch.Tensor,
+    cfg: TrainConfig,
+    generator: torch.Generator,
+    progress: bool | None = None,
+) -> TrainHistory:
+    """Train on normalised float32 tensors ``x (n, W, 10)``, ``y (n, 10)``; validate on ``x_val, y_val``.
+
+    ``progress``: a rich bar (True), log lines per epoch (False), or decide by whether stdout is a terminal.
+    """
+    n = len(x)
+    need = cfg.batch_size if cfg.drop_last else 1
+    if n < need:
+        raise UserError(
+            f"only {n} training windows, but one batch needs train.batch_size={cfg.batch_size} windows "
+            f"(the last partial batch is dropped); use more or longer episodes, a smaller predictor.window "
+            f"or a smaller train.batch_size"
+        )
+    batches = batch_order(n, cfg, generator)
+    params = list(model.parameters())
+    opt = torch.optim.Adam(param_groups(model, cfg.weight_decay), lr=cfg.lr, betas=(0.9, 0.999), eps=1e-8)
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=cfg.lr_step, gamma=cfg.lr_gamma)
+    hist = TrainHistory(batches_per_epoch=len(batches), n_train=n, n_val=len(x_val))
+    bar = _Progress(cfg.epochs, len(batches), sys.stdout.isatty() if progress is None else progress)
+    model.train()
+    with bar:
+        for epoch in range(cfg.epochs):
+            lr = opt.param_groups[0]["lr"]
+            total = 0.0
+            for b, idx in enumerate(batches):
+                loss = half_mse(model(x[idx]), y[idx])
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                clip_per_parameter(params, cfg.clip)
+                opt.step()
+                total += loss.item()
+                bar.batch(epoch, b, loss.item())
+            sched.step()  # piecewise schedule: once per epoch
+            hist.lr.append(float(lr))
+            hist.train_loss.append(total / len(batches))
+            hist.val_loss.append(_evaluate_loss(model, x_val, y_val))
+            bar.epoch(epoch, hist)
+    model.eval()
+    return hist
+
+
+class _Progress:
+    """A rich progress bar (epoch, batch, loss) on a terminal; one ``logging`` line per epoch otherwise."""
+
+    def __init__(self, epochs: int, batches: int, rich_bar: bool) -> None:
+        self.epochs, self.batches, self.rich_bar = epochs, batches, rich_bar
+        self._bar = None
+
+    def __enter__(self) -> _Progress:
+        if self.rich_bar:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self._bar = Progress(
+                TextColumn("[bold]train[/] epoch {task.fields[epoch]}/{task.fields[epochs]}"),
+                BarColumn(), MofNCompleteColumn(), TextColumn("loss {task.fields[loss]:.4g}"),
+                TimeRemainingColumn(), transient=False,
+            )
+            self._bar.__enter__()
+            self._task = self._bar.add_task(
+                "train", total=self.epochs * self.batches, epoch=1, epochs=self.epochs, loss=float("nan")
+            )
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._bar is not None:
+            self._bar.__exit__(*exc)
+
+    def batch(self, epoch: int, b: int, loss: float) -> None:
+        if self._bar is not None:
+            self._bar.update(self._task, advance=1, epoch=epoch + 1, loss=loss)
+
+    def epoch(self, epoch: int, hist: TrainHistory) -> None:
+        if self._bar is None:
+            log.info(
+                "epoch %d/%d: lr %.3g, train loss %.5g, val loss %.5g (%d batches)",
+                epoch + 1, self.epochs, hist.lr[-1], hist.train_loss[-1], hist.val_loss[-1], self.batches,
+            )
+
+
+def seeded_generator(seed: int) -> torch.Generator:
+    """The one seeding block: torch's global seed and a Generator for init and the shuffle, from ``seed``."""
+    torch_seed = Streams(seed).int_seed("torch")
+    torch.manual_seed(torch_seed)
+    return torch.Generator().manual_seed(torch_seed)
+
+
+def fit(
+    pcfg: PredictorConfig,
+    tcfg: TrainConfig,
+    train: tuple[np.ndarray, np.ndarray],
+    val: tuple[np.ndarray, np.ndarray],
+    seed: int,
+    progress: bool | None = None,
+) -> tuple[GRUPredictor, Normaliser, TrainHistory]:
+    """Fit the normaliser on the raw training ``(inputs, targets)``, build the model and train it."""
+    generator = seeded_generator(seed)
+    normaliser = Normaliser.fit(pcfg.features, *train)
+    model = GRUPredictor(N_STATE, pcfg.hidden, pcfg.layers, N_STATE, generator=generator)
+
+    def tensors(inputs: np.ndarray, targets: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        x = torch.as_tensor(normaliser.inputs(inputs), dtype=torch.float32)
+        return x, torch.as_tensor(normaliser.targets(targets), dtype=torch.float32)
+
+    history = train_model(model, *tensors(*train), *tensors(*val), tcfg, generator, progress)
+    return model, normaliser, history
+
+
+def predict_next(
+    model: torch.nn.Module, normaliser: Normaliser, features: Features, histories: np.ndarray
+) -> np.ndarray:
+    """Absolute next states from absolute histories in one torch call (float32 inside).
+
+    Shapes: ``(M, L, 10) float64 -> (M, 10) float64``.
+    """
+    histories = np.asarray(histories, dtype=float)
+    if len(histories) == 0:
+        return np.empty((0, N_STATE))
+    x = torch.as_tensor(normaliser.inputs(encode(features, histories)), dtype=torch.float32)
+    model.eval()
+    with torch.no_grad():
+        y = model(x).double().numpy()
+    return decode(features, histories, normaliser.outputs(y))
+
+
+@dataclass(frozen=True)
+class Predictor:
+    """A trained GRU ready for the online estimator: ``predict(histories (M, L, 10)) -> (M, 10)``."""
+
+    model: GRUPredictor
+    normaliser: Normaliser
+    features: Features
+    window: int
+    sample_period_s: float
+    r_gru: np.ndarray  # floored R_gru diagonal (10,), MATH §7
+    r_gru_raw: np.ndarray  # per-feature validation MSE (10,)
+
+    @property
+    def history_length(self) -> int:
+        return history_length(self.features, self.window)
+
+    def predict(self, histories: np.ndarray) -> np.ndarray:
+        return predict_next(self.model, self.normaliser, self.features, histories)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# validation: R_gru and one-period-ahead errors next to two baselines
+
+
+def hold_last(histories: np.ndarray) -> np.ndarray:
+    """Baseline: the next sample equals the last one."""
+    return np.asarray(histories, dtype=float)[:, -1].copy()
+
+
+def constant_velocity(histories: np.ndarray, period_s: float) -> np.ndarray:
+    """Baseline: eta advances by period * eta_dot of the last sample; eta_dot is held."""
+    out = hold_last(histories)
+    out[:, :5] += period_s * out[:, 5:]
+    return out
+
+
+def _residual(pred: np.ndarray, nexts: np.ndarray) -> np.ndarray:
+    res = pred - nexts
+    res[:, 3:5] = wrap_angle(res[:, 3:5])
+    return res
+
+
+def prediction_errors(pred: np.ndarray, nexts: np.ndarray) -> dict[str, float]:
+    """One-period-ahead position error (mean 3-D Euclidean, RMSE) and heading error (RMS, wrapped)."""
+    res = _residual(pred, nexts)
+    dist = np.linalg.norm(res[:, :3], axis=1)
+    return {
+        "position_mean_m": float(dist.mean()),
+        "position_rmse_m": float(np.sqrt((dist**2).mean())),
+        "heading_rms_rad": float(np.sqrt((res[:, 4] ** 2).mean())),
+    }
+
+
+@dataclass(frozen=True)
+class ValidationReport:
+    """R_gru (raw, ``(10,)``) and the GRU's errors next to the hold-last and constant-velocity baselines."""
+
+    r_gru_raw: np.ndarray
+    errors: dict[str, dict[str, float]]  # "gru", "hold", "cv" -> prediction_errors
+    n_windows: int
+
+    def ratios(self) -> dict[str, dict[str, float]]:
+        """GRU error / baseline error per quantity (< 1: the GRU is better)."""
+        g = self.errors["gru"]
+        return {
+            f"gru/{b}": {k: (g[k] / v if v > 0 else float("inf")) for k, v in self.errors[b].items()}
+            for b in ("hold", "cv")
+        }
+
+    def to_dict(self) -> dict:
+        return {
+            "n_windows": self.n_windows,
+            "r_gru_raw": [float(v) for v in self.r_gru_raw],
+            "errors": self.errors,
+            "ratios": self.ratios(),
+        }
+
+
+def validation_report(
+    model: torch.nn.Module,
+    normaliser: Normaliser,
+    features: Features,
+    histories: np.ndarray,
+    nexts: np.ndarray,
+    period_s: float,
+) -> ValidationReport:
+    """Evaluate the absolute next-state prediction on held-out windows ``(n, L, 10)``, ``(n, 10)``."""
+    if len(histories) == 0:
+        raise ValueError("validation_report needs at least one window")
+    pred = predict_next(model, normaliser, features, histories)
+    r_gru_raw = (_residual(pred, nexts) ** 2).mean(axis=0)  # mean squared residual, bias included
+    errors = {
+        "gru": prediction_errors(pred, nexts),
+        "hold": prediction_errors(hold_last(histories), nexts),
+        "cv": prediction_errors(constant_velocity(histories, period_s), nexts),
+    }
+    return ValidationReport(r_gru_raw=r_gru_raw, errors=errors, n_windows=len(histories))

@@ -1,0 +1,30 @@
+"""Process-wide settings applied once per stage: thread counts (DESIGN §10 "Threads")."""
+
+from __future__ import annotations
+
+import os
+
+_limits = None  # keep the threadpoolctl limiter alive for the life of the process
+
+
+def resolve_threads(threads: int | None, parallel_job: bool) -> int:
+    """``threads`` if set; otherwise 1 inside a parallel sweep job, else every core."""
+    if threads is not None:
+        return threads
+    return 1 if parallel_job else (os.cpu_count() or 1)
+
+
+def apply_threads(n: int, torch: bool = False) -> None:
+    """Set BLAS/OpenMP threads (threadpoolctl) and, with ``torch=True``, torch's intra-op threads.
+
+    torch is imported only when asked for, so stages without a GRU never load it.
+    """
+    global _limits
+    from threadpoolctl import threadpool_limits
+
+    _limits = threadpool_limits(limits=n)
+    os.environ["OMP_NUM_THREADS"] = str(n)
+    if torch:
+        import torch as _torch
+
+        _torch.set_num_threads(n)

@@ -1,0 +1,130 @@
+"""The one owner of the time loop (DESIGN §3, §4).
+
+``rollout`` takes params built once, the initial state and inputs drawn before the loop (broadcast schedule,
+loss masks, positioning noise), and fills a preallocated record. Everything it calls is a pure step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from uuvgrukf.errors import UserError
+from uuvgrukf.estimators.base import Estimator, StepInputs
+from uuvgrukf.kernels.controller import control_step
+from uuvgrukf.kernels.current import disturbance
+from uuvgrukf.kernels.formation import follower_desired
+from uuvgrukf.kernels.plant import plant_step
+from uuvgrukf.kernels.reference import plan_at
+from uuvgrukf.sim.params import SimParams
+
+
+class NonFiniteStateError(UserError):
+    """The simulation produced NaN or inf (diverging gains, a broken estimate)."""
+
+
+@dataclass(frozen=True)
+class RolloutInputs:
+    broadcast: np.ndarray  # (T,) bool: broadcast instants
+    received: np.ndarray  # (B, T, F) bool: that broadcast reached follower f
+    noise: np.ndarray | None = None  # (B, M, F, 10) positioning noise added to each broadcast, or None
+
+
+@dataclass(frozen=True)
+class Record:
+    """Everything recorded per step; vehicle 0 is the leader. Desired states are built from the TRUE leader."""
+
+    t: np.ndarray  # (T,)
+    eta: np.ndarray  # (B, T, N, 5)
+    eta_dot: np.ndarray  # (B, T, N, 5)
+    eta_d: np.ndarray  # (B, T, N, 5) leader: its plan; followers: Eq. 30 on the true leader
+    eta_dot_d: np.ndarray  # (B, T, N, 5)
+    hat: np.ndarray  # (B, T, F, 10) the leader estimate each follower used
+    u_lin: np.ndarray  # (B, T, N, 5) linearised control input
+    broadcast: np.ndarray  # (T,)
+    received: np.ndarray  # (B, T, F)
+
+
+def rollout(
+    params: SimParams,
+    estimator: Estimator,
+    eta0: np.ndarray,
+    eta_dot0: np.ndarray,
+    inputs: RolloutInputs,
+    progress: Callable[[int], None] | None = None,
+    row_names: Sequence[str] | None = None,
+) -> Record:
+    """Simulate the formation for ``params.n_steps`` control periods (t = k dt, k = 0 .. T-1)."""
+    B, N, T, dt = params.batch, params.n_vehicles, params.n_steps, params.dt
+    F = N - 1
+    assert eta0.shape == (B, N, 5) and eta_dot0.shape == (B, N, 5), (eta0.shape, (B, N, 5))
+    assert inputs.broadcast.shape == (T,) and inputs.received.shape == (B, T, F)
+    broadcast_index = np.cumsum(inputs.broadcast) - 1  # packet number m at broadcast steps
+
+    rec = {name: np.empty((B, T, N, 5)) for name in ("eta", "eta_dot", "eta_d", "eta_dot_d", "u_lin")}
+    hat = np.empty((B, T, F, 10))
+    eta, eta_dot = eta0.copy(), eta_dot0.copy()
+    W_hat = np.full((B, N, 5, params.controller.centres.shape[0]), params.controller.w0)
+    leader0 = np.concatenate([eta[:, 0], eta_dot[:, 0]], -1)
+    est_state = estimator.init(leader0, F)
+    no_packet = np.zeros((B, F, 10))
+    silent = np.zeros((B, F), dtype=bool)
+    offsets = params.offsets
+    d_known = None
+    report_every = max(1, T // 100)
+
+    for k in range(T):
+        t = k * dt
+        plan_eta, plan_dot, plan_ddot = plan_at(params.plan, t)
+        leader = np.concatenate([eta[:, 0], eta_dot[:, 0]], -1)
+        is_bc = bool(inputs.broadcast[k])
+        if is_bc:
+            packet = np.broadcast_to(leader[:, None, :], (B, F, 10))
+            if inputs.noise is not None:
+                packet = packet + inputs.noise[:, broadcast_index[k]]
+            step_in = StepInputs(k, leader, True, inputs.received[:, k], packet)
+        else:
+            step_in = StepInputs(k, leader, False, silent, no_packet)
+        est_state, X_hat = estimator.step(est_state, step_in)
+
+        # desired states for control: the leader's plan, followers from their estimate (Eq. 30-31, A7)
+        des_eta = np.empty((B, N, 5))
+        des_dot = np.empty((B, N, 5))
+        des_ddot = np.empty((B, N, 5))
+        des_eta[:, 0], des_dot[:, 0], des_ddot[:, 0] = plan_eta, plan_dot, plan_ddot
+        if F:
+            des_eta[:, 1:], des_dot[:, 1:], des_ddot[:, 1:] = follower_desired(X_hat, offsets, plan_ddot[:, None])
+            true_eta, true_dot, _ = follower_desired(leader[:, None], offsets, plan_ddot[:, None])
+            rec["eta_d"][:, k, 1:], rec["eta_dot_d"][:, k, 1:] = true_eta, true_dot
+        rec["eta_d"][:, k, 0], rec["eta_dot_d"][:, k, 0] = plan_eta, plan_dot
+
+        if params.compensate_current and params.plant.current is not None:
+            d_known = disturbance(params.plant.current, eta, t)
+        u_lin, W_hat = control_step(params.controller, W_hat, eta, eta_dot, des_eta, des_dot, des_ddot, d_known)
+
+        rec["eta"][:, k], rec["eta_dot"][:, k], rec["u_lin"][:, k] = eta, eta_dot, u_lin
+        hat[:, k] = X_hat
+        if not (np.isfinite(u_lin).all() and np.isfinite(X_hat).all()):
+            _raise_non_finite(u_lin, X_hat, t, row_names)
+        if k + 1 < T:
+            eta, eta_dot = plant_step(params.plant, eta, eta_dot, u_lin, t, dt)
+        if progress is not None and (k % report_every == 0 or k == T - 1):
+            progress(k + 1)
+
+    return Record(
+        t=np.arange(T) * dt, hat=hat, broadcast=inputs.broadcast.copy(), received=inputs.received.copy(), **rec
+    )
+
+
+def _raise_non_finite(u_lin: np.ndarray, X_hat: np.ndarray, t: float, row_names: Sequence[str] | None) -> None:
+    bad_u = ~np.isfinite(u_lin).all(-1)  # (B, N)
+    if bad_u.any():
+        b, i = map(int, np.argwhere(bad_u)[0])
+        what = f"vehicle {i} ({'leader' if i == 0 else f'follower UUV{i + 1}'})"
+    else:
+        b, f = map(int, np.argwhere(~np.isfinite(X_hat).all(-1))[0])
+        what = f"the leader estimate of follower UUV{f + 2}"
+    row = row_names[b] if row_names is not None else f"row {b}"
+    raise NonFiniteStateError(f"non-finite state in {row}, {what}, at t = {t:.2f} s (unstable gains or inputs?)")

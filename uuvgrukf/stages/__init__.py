@@ -1,0 +1,1 @@
+"""Stages: the only code that touches files (generate, train, evaluate, report) and their I/O helpers."""

@@ -1,0 +1,227 @@
+"""``uuvgrukf evaluate``: the formation under packet loss, Monte Carlo over loss realisations (DESIGN §8).
+
+Every requested estimator runs on the same episodes and the same loss masks (paired comparison), stacked into
+one batch so that one rollout serves all: row ``s * E + e`` is estimator ``s`` on episode ``e``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from uuvgrukf import __version__
+from uuvgrukf.config import GRU_ESTIMATORS, ChannelKind, Config, to_dict
+from uuvgrukf.errors import UserError
+from uuvgrukf.estimators.registry import build_estimator
+from uuvgrukf.kernels import channel
+from uuvgrukf.progress import progress
+from uuvgrukf.sim.params import build_params, initial_state, paper_episodes
+from uuvgrukf.sim.rollout import Record, RolloutInputs, rollout
+from uuvgrukf.stages import metrics as M
+from uuvgrukf.stages.dataset import STATE
+from uuvgrukf.streams import Streams
+
+log = logging.getLogger("uuvgrukf")
+
+SCHEMA_VERSION = 1
+KIND = "uuvgrukf-evaluate"
+OUTPUTS = ("timeseries.parquet", "metrics.parquet", "config.yaml", "summary.json")  # summary.json last
+
+
+def draw_channel(cfg: Config, n_episodes: int, n_followers: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Broadcast schedule ``(T,)``, received ``(E, T, F)`` and positioning noise ``(E, M, 1, 10)`` or None,
+    from their own streams: the loss rate never changes the initial conditions or the noise."""
+    s, ch = cfg.scenario, cfg.channel
+    try:
+        broadcast = channel.broadcast_steps(s.n_steps, s.dt, ch.broadcast_period_s)
+        shape = (n_episodes, int(broadcast.sum()), n_followers)
+        rng = Streams(cfg.seed).rng("channel")
+        if ch.kind is ChannelKind.bernoulli:
+            lost = channel.bernoulli_lost(rng, shape, ch.loss_rate)
+        elif ch.kind is ChannelKind.gilbert_elliott:
+            lost = channel.gilbert_elliott_lost(rng, shape, ch.loss_rate, ch.mean_burst)
+        else:
+            lost = np.zeros(shape, dtype=bool)
+    except ValueError as exc:
+        raise UserError(f"channel: {exc}") from None
+    received = channel.received_mask(broadcast, lost)
+    noise = None
+    if ch.noise is not None:
+        sigma = np.repeat(np.asarray(ch.noise, float), [3, 2, 3, 2])
+        noise = Streams(cfg.seed).rng("noise").normal(size=(n_episodes, shape[1], 1, 10)) * sigma
+    return broadcast, received, noise
+
+
+def load_predictor_for(cfg: Config):
+    """The trained GRU (torch imported here, only when a GRU estimator is requested)."""
+    from uuvgrukf.stages.train import load_predictor
+
+    if abs(cfg.predictor.sample_period_s - cfg.channel.broadcast_period_s) > 1e-9:
+        raise UserError(
+            f"predictor.sample_period_s ({cfg.predictor.sample_period_s}) must equal "
+            f"channel.broadcast_period_s ({cfg.channel.broadcast_period_s}) for the GRU estimators"
+        )
+    return load_predictor(cfg.paths.model, cfg.predictor)
+
+
+def simulate(cfg: Config, show_progress: bool = True) -> tuple[Record, list[str], int]:
+    """One batched rollout of every estimator on every episode: (record, estimator names, episodes)."""
+    names, E = list(cfg.evaluate.estimators), cfg.evaluate.episodes
+    predictor = load_predictor_for(cfg) if any(n in GRU_ESTIMATORS for n in names) else None
+    S = len(names)
+    params = build_params(cfg, paper_episodes(cfg, E).tile(S))
+    eta0, eta_dot0 = initial_state(cfg, params)
+    F = params.n_vehicles - 1
+    broadcast, received, noise = draw_channel(cfg, E, F)
+    inputs = RolloutInputs(
+        broadcast=broadcast,
+        received=np.tile(received, (S, 1, 1)),
+        noise=None if noise is None else np.tile(noise, (S, 1, 1, 1)),
+    )
+    estimator = build_estimator(cfg, names, E, predictor)
+    row_names = [f"episode {b % E} (estimator {names[b // E]})" for b in range(S * E)]
+    log.info("evaluate: %d episodes x %d estimators (%s), %d steps", E, S, ", ".join(names), params.n_steps)
+    with progress("evaluate", params.n_steps, enabled=show_progress) as update:
+        rec = rollout(params, estimator, eta0, eta_dot0, inputs, progress=update, row_names=row_names)
+    return rec, names, E
+
+
+def metrics_table(cfg: Config, rec: Record, names: list[str], E: int) -> pd.DataFrame:
+    """One row per episode x estimator x follower x quantity (DESIGN §9)."""
+    m = cfg.metrics
+    e = M.errors(rec.eta, rec.eta_dot, rec.eta_d, rec.eta_dot_d)[:, :, 1:]  # followers, (B, T, F, 10)
+    e = np.moveaxis(e, 1, 2)  # (B, F, T, 10)
+    is_ideal = np.array([names[b // E] == "ideal" for b in range(len(names) * E)])
+    band_ideal = M.bands(m.band_position, m.band_angle, m.band_speed, m.band_rate)
+    band_loss = M.bands(m.band_position_loss, m.band_angle, m.band_speed, m.band_rate)
+    values = {k: np.empty(e.shape[:2] + (10,)) for k in M.METRICS}
+    for rows, band in ((is_ideal, band_ideal), (~is_ideal, band_loss)):
+        if rows.any():
+            for k, v in M.follower_metrics(e[rows], rec.t, band, m.t0_s).items():
+                values[k][rows] = v
+    sep = M.min_separation(rec.eta[..., :3])[:, 1:]  # (B, F)
+    loss = channel.realised_loss_rate(rec.broadcast, rec.received)  # (B, F)
+    B, F = sep.shape
+    b_idx, f_idx, q_idx = np.meshgrid(np.arange(B), np.arange(F), np.arange(10), indexing="ij")
+    cols = {
+        "episode": (b_idx % E).ravel().astype(np.int32),
+        "estimator": pd.Categorical(np.asarray(names)[(b_idx // E).ravel()], categories=names),
+        "vehicle": (f_idx + 1).ravel().astype(np.int16),
+        "quantity": pd.Categorical(np.asarray(M.QUANTITIES)[q_idx.ravel()], categories=list(M.QUANTITIES)),
+    }
+    cols |= {k: v.ravel() for k, v in values.items()}
+    cols["min_separation_m"] = np.repeat(sep.ravel(), 10)
+    cols["realised_loss_rate"] = np.repeat(loss.ravel(), 10)
+    return pd.DataFrame(cols)
+
+
+def timeseries_table(rec: Record, names: list[str], E: int, n_save: int) -> pd.DataFrame:
+    """Long format, one row per (episode, estimator, vehicle, step) for the first ``n_save`` episodes."""
+    n_save = min(n_save, E)
+    rows = np.array([s * E + e for s in range(len(names)) for e in range(n_save)], dtype=int)
+    if rows.size == 0:
+        return pd.DataFrame({c: [] for c in ("episode", "estimator", "vehicle", "t")})
+    _, T, N, _ = rec.eta.shape
+    state = np.concatenate([rec.eta[rows], rec.eta_dot[rows]], -1)  # (R, T, N, 10)
+    desired = np.concatenate([rec.eta_d[rows], rec.eta_dot_d[rows]], -1)
+    err = M.errors(rec.eta[rows], rec.eta_dot[rows], rec.eta_d[rows], rec.eta_dot_d[rows])
+    hat = np.concatenate([state[:, :, :1], rec.hat[rows]], 2)  # the leader's "estimate" is its own state
+    received = np.concatenate([np.broadcast_to(rec.broadcast[None, :, None], (rows.size, T, 1)),
+                               rec.received[rows]], 2)
+    order = (0, 2, 1)  # (R, T, N) -> (R, N, T): rows grouped by episode, estimator, vehicle, then time
+    R = rows.size
+    cols = {
+        "episode": np.repeat((rows % E).astype(np.int32), N * T),
+        "estimator": pd.Categorical(np.repeat(np.asarray(names)[rows // E], N * T), categories=names),
+        "vehicle": np.tile(np.repeat(np.arange(N, dtype=np.int16), T), R),
+        "t": np.tile(rec.t, R * N),
+    }
+    for j, q in enumerate(STATE):
+        cols[q] = state[..., j].transpose(order).ravel()
+    for prefix, arr in (("d_", desired), ("e_", err), ("hat_", hat)):
+        for j, q in enumerate(STATE):
+            cols[prefix + q] = arr[..., j].transpose(order).ravel()
+    cols["broadcast"] = np.tile(rec.broadcast, R * N)
+    cols["received"] = received.transpose(order).ravel()
+    return pd.DataFrame(cols)
+
+
+def summarise(table: pd.DataFrame, names: list[str]) -> dict:
+    """Per estimator, metric and quantity: mean and 95 % interval over episodes of the worst follower."""
+    out: dict = {}
+    worst = table.groupby(["estimator", "episode", "quantity"], observed=True)
+    agg = {k: "max" for k in M.METRICS} | {"min_separation_m": "min", "realised_loss_rate": "mean"}
+    per_episode = worst.agg(agg).reset_index()
+    for est in names:
+        sub = per_episode[per_episode["estimator"] == est]
+        entry: dict = {}
+        for metric in M.METRICS:
+            entry[metric] = {}
+            for q in M.QUANTITIES:
+                mean, lo, hi, n = M.interval95(sub.loc[sub["quantity"] == q, metric].to_numpy())
+                entry[metric][q] = {"mean": mean, "ci95": [lo, hi], "n": n}
+        for metric in M.FOLLOWER_METRICS:
+            vals = sub.loc[sub["quantity"] == "x", metric].to_numpy()
+            mean, lo, hi, n = M.interval95(vals)
+            entry[metric] = {"mean": mean, "ci95": [lo, hi], "n": n}
+        out[est] = entry
+    return out
+
+
+def run_evaluate(cfg: Config, out_dir: str | os.PathLike) -> dict:
+    """Simulate and write the four outputs of DESIGN §8 into ``out_dir`` (each written atomically)."""
+    start = time.perf_counter()
+    rec, names, E = simulate(cfg, show_progress=cfg.evaluate.progress)
+    table = metrics_table(cfg, rec, names, E)
+    series = timeseries_table(rec, names, E, cfg.evaluate.save_timeseries)
+    summary = {
+        "schema_version": SCHEMA_VERSION, "kind": KIND, "version": __version__, "seed": cfg.seed,
+        "episodes": E, "estimators": names, "steps": int(rec.t.shape[0]), "dt": cfg.scenario.dt,
+        "channel": to_dict(cfg.channel), "transition": cfg.kalman.transition.value,
+        "features": cfg.predictor.features.value, "wall_s": None, "summary": summarise(table, names),
+    }
+    summary["wall_s"] = time.perf_counter() - start
+    out = Path(out_dir)
+    _write_outputs(out, {
+        "timeseries.parquet": lambda p: series.to_parquet(p, index=False),
+        "metrics.parquet": lambda p: table.to_parquet(p, index=False),
+        "config.yaml": lambda p: p.write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False)),
+        "summary.json": lambda p: p.write_text(_json(summary)),
+    })
+    log.info("evaluate: wrote %s in %.1f s", out, summary["wall_s"])
+    return summary
+
+
+def _json(obj: object) -> str:
+    import json
+
+    return json.dumps(obj, indent=2) + "\n"
+
+
+def _write_outputs(out: Path, writers: dict) -> None:
+    """Write every output to a temporary file first, then rename them all (summary.json last)."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot create run directory {out}: {exc.strerror or exc}") from None
+    tmps: dict[str, Path] = {}
+    try:
+        for name in OUTPUTS:
+            tmp = out / f".{name}.partial"
+            writers[name](tmp)
+            tmps[name] = tmp
+        for name in OUTPUTS:
+            os.replace(tmps[name], out / name)
+    except OSError as exc:
+        raise UserError(f"cannot write to {out}: {exc.strerror or exc}") from None
+    finally:
+        for tmp in tmps.values():
+            with contextlib.suppress(OSError):
+                tmp.unlink()

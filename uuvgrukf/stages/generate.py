@@ -1,0 +1,104 @@
+"""``uuvgrukf generate``: leader spiral-dive episodes to Parquet (DESIGN §7).
+
+Episode 0 is the configured scenario (by default the paper's, MATH §7) and is always in the ``test`` split, so
+that evaluating on the paper scenario is out of sample for the default GRU; the paper preset trains on it
+explicitly. The other episodes draw radius, yaw rate, dive rate, start pose, current and uncertainty phase from
+``generate.*`` ranges and are split train/val/test by ``generate.splits``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from uuvgrukf.config import Config, to_dict
+from uuvgrukf.estimators.base import Ideal
+from uuvgrukf.kernels.kinematics import ned_to_body
+from uuvgrukf.progress import progress
+from uuvgrukf.sim.params import EPISODE_FIELDS, Episodes, build_params, initial_state, paper_episodes
+from uuvgrukf.sim.rollout import RolloutInputs, rollout
+from uuvgrukf.stages import dataset
+from uuvgrukf.streams import Streams
+
+log = logging.getLogger("uuvgrukf")
+
+
+def draw_episodes(cfg: Config) -> Episodes:
+    """Episode 0 from the scenario config, the rest drawn from ``generate.*`` ranges (seeded)."""
+    g, n = cfg.generate, cfg.generate.episodes
+    rng = Streams(cfg.seed).rng("generate")
+    m = n - 1
+
+    def uniform(r: list[float]) -> np.ndarray:
+        return rng.uniform(r[0], r[1], size=m)
+
+    yaw = uniform(g.yaw_rate)
+    sign = np.where(rng.random(m) < 0.5, -1.0, 1.0) if g.both_directions else np.ones(m)
+    drawn = {
+        "radius": uniform(g.radius), "yaw_rate": sign * yaw, "dive_rate": uniform(g.dive_rate),
+        "x0": uniform(g.start_xy), "y0": uniform(g.start_xy), "z0": uniform(g.start_depth),
+        "psi0": rng.uniform(-math.pi, math.pi, size=m),
+        "current_speed": uniform(g.current_speed) if cfg.current.enabled else np.zeros(m),
+        "current_direction": rng.uniform(0.0, 2.0 * math.pi, size=m),
+        "plant_phase": uniform(g.plant_phase),
+    }
+    first = paper_episodes(cfg, 1)
+    return Episodes(**{f: np.concatenate([getattr(first, f), drawn[f]]) for f in EPISODE_FIELDS})
+
+
+def assign_splits(n: int, fractions: list[float], seed: int) -> list[str]:
+    """Episode 0 -> test; the others shuffled and cut by ``fractions`` (at least one train and one val if
+    there are two or more of them)."""
+    splits = ["test"] * n
+    others = np.random.default_rng(seed).permutation(np.arange(1, n))
+    m = others.size
+    if m == 0:
+        return splits
+    f = np.asarray(fractions, float) / sum(fractions)
+    n_train = max(1, round(f[0] * m)) if f[0] > 0 else 0
+    n_val = max(1, round(f[1] * m)) if f[1] > 0 and m >= 2 else 0
+    n_train = min(n_train, m - n_val)
+    for i, ep in enumerate(others):
+        splits[int(ep)] = "train" if i < n_train else "val" if i < n_train + n_val else "test"
+    return splits
+
+
+def run_generate(cfg: Config) -> dict:
+    """Simulate every leader episode in one batched rollout and write ``paths.dataset``."""
+    start = time.perf_counter()
+    episodes = draw_episodes(cfg)
+    params = build_params(cfg, episodes, with_followers=False)
+    eta0, eta_dot0 = initial_state(cfg, params)
+    B, T = params.batch, params.n_steps
+    inputs = RolloutInputs(broadcast=np.zeros(T, bool), received=np.zeros((B, T, 0), bool))
+    log.info("generate: %d leader episodes x %d steps (dt = %g s)", B, T, params.dt)
+    with progress("generate", T) as update:
+        rec = rollout(params, Ideal(), eta0, eta_dot0, inputs, progress=update,
+                      row_names=[f"episode {b}" for b in range(B)])
+
+    splits = assign_splits(B, cfg.generate.splits, cfg.seed)
+    eta, eta_dot = rec.eta[:, :, 0], rec.eta_dot[:, :, 0]  # (B, T, 5)
+    nu = ned_to_body(eta, eta_dot)
+    cols = {
+        "episode": np.repeat(np.arange(B, dtype=np.int32), T),
+        "split": np.repeat(np.array(splits, dtype=object), T),
+        "t": np.tile(rec.t, B),
+    }
+    for j, name in enumerate(dataset.ETA):
+        cols[name] = eta[..., j].ravel()
+        cols[dataset.ETA_DOT[j]] = eta_dot[..., j].ravel()
+    for j, name in enumerate(dataset.NU):
+        cols[name] = nu[..., j].ravel()
+    frame = pd.DataFrame(cols)
+    table = pd.DataFrame({"episode": np.arange(B, dtype=np.int32), "split": splits, **episodes.as_columns()})
+    config_yaml = yaml.safe_dump(to_dict(cfg), sort_keys=False)
+    path = dataset.write_dataset(cfg.paths.dataset, frame, table, config_yaml)
+    counts = {s: splits.count(s) for s in dataset.SPLITS}
+    wall = time.perf_counter() - start
+    log.info("generate: wrote %s (%d rows; splits %s) in %.1f s", path, len(frame), counts, wall)
+    return {"path": str(path), "episodes": B, "steps": T, "splits": counts, "wall_s": wall}

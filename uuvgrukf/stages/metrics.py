@@ -1,0 +1,102 @@
+"""Metrics (DESIGN §9): pure functions on recorded arrays, shared by evaluate, report and tests.
+
+Errors are e = actual - desired with the desired state built from the TRUE leader, angles wrapped.
+Shapes: errors ``(..., T, Q)`` with time on the second-to-last axis; results ``(..., Q)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from uuvgrukf.kernels.kinematics import wrap_angle
+
+QUANTITIES = ("x", "y", "z", "theta", "psi", "x_dot", "y_dot", "z_dot", "theta_dot", "psi_dot")
+KIND = ("position",) * 3 + ("angle",) * 2 + ("speed",) * 3 + ("rate",) * 2
+METRICS = ("settle_time_s", "max_abs_after", "rmse", "jitter_max", "jitter_rms")
+FOLLOWER_METRICS = ("min_separation_m", "realised_loss_rate")
+
+
+def errors(eta: np.ndarray, eta_dot: np.ndarray, eta_d: np.ndarray, eta_dot_d: np.ndarray) -> np.ndarray:
+    """e = [eta - eta_d (angles wrapped); eta_dot - eta_dot_d], ``(..., 10)``."""
+    e = np.concatenate([eta - eta_d, eta_dot - eta_dot_d], -1)
+    e[..., 3:5] = wrap_angle(e[..., 3:5])
+    return e
+
+
+def settle_time(e: np.ndarray, t: np.ndarray, band: np.ndarray) -> np.ndarray:
+    """First time after which |e| stays <= band to the end; 0 if always inside, NaN if outside at the end."""
+    outside = np.abs(e) > band  # (..., T, Q)
+    T = t.shape[0]
+    rev = outside[..., ::-1, :]
+    any_out = outside.any(-2)
+    last_out = T - 1 - np.argmax(rev, axis=-2)  # index of the last sample outside the band
+    idx = np.where(any_out, last_out + 1, 0)
+    out = np.where(idx < T, t[np.minimum(idx, T - 1)], np.nan)
+    return np.where(any_out, out, 0.0)
+
+
+def _after(e: np.ndarray, t: np.ndarray, t0: float) -> np.ndarray:
+    return e[..., t >= t0 - 1e-9, :]
+
+
+def max_abs_after(e: np.ndarray, t: np.ndarray, t0: float) -> np.ndarray:
+    return np.abs(_after(e, t, t0)).max(-2)
+
+
+def rmse(e: np.ndarray, t: np.ndarray, t0: float) -> np.ndarray:
+    return np.sqrt(np.mean(_after(e, t, t0) ** 2, axis=-2))
+
+
+def jitter(e: np.ndarray, t: np.ndarray, t0: float) -> tuple[np.ndarray, np.ndarray]:
+    """(max, RMS) of the first difference e[k] - e[k-1] over t >= t0."""
+    d = np.diff(_after(e, t, t0), axis=-2)
+    return np.abs(d).max(-2), np.sqrt(np.mean(d**2, axis=-2))
+
+
+def bands(position: float, angle: float, speed: float, rate: float) -> np.ndarray:
+    per_kind = {"position": position, "angle": angle, "speed": speed, "rate": rate}
+    return np.array([per_kind[k] for k in KIND])
+
+
+def follower_metrics(e: np.ndarray, t: np.ndarray, band: np.ndarray, t0: float) -> dict[str, np.ndarray]:
+    """All quantity metrics for errors ``(..., T, 10)`` -> dict of ``(..., 10)``."""
+    jmax, jrms = jitter(e, t, t0)
+    return {
+        "settle_time_s": settle_time(e, t, band),
+        "max_abs_after": max_abs_after(e, t, t0),
+        "rmse": rmse(e, t, t0),
+        "jitter_max": jmax,
+        "jitter_rms": jrms,
+    }
+
+
+def min_separation(positions: np.ndarray) -> np.ndarray:
+    """Closest approach of each vehicle to any other over the whole run, ``(B, T, N, 3) -> (B, N)``."""
+    N = positions.shape[-2]
+    d = np.linalg.norm(positions[..., :, None, :] - positions[..., None, :, :], axis=-1)  # (B, T, N, N)
+    d[..., np.arange(N), np.arange(N)] = np.inf
+    return d.min(-1).min(-2)
+
+
+def loss_rate(broadcast: np.ndarray, received: np.ndarray) -> np.ndarray:
+    """Fraction of broadcasts not received per follower link, ``(T,), (B, T, F) -> (B, F)``."""
+    n = max(int(broadcast.sum()), 1)
+    return 1.0 - received[:, broadcast].sum(1) / n
+
+
+def interval95(values: np.ndarray) -> tuple[float, float, float, int]:
+    """(mean, low, high, n) over the finite values: Student-t 95 % confidence interval of the mean."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    n = int(v.size)
+    if n == 0:
+        return math.nan, math.nan, math.nan, 0
+    mean = float(v.mean())
+    if n == 1:
+        return mean, mean, mean, 1
+    from scipy.stats import t as student_t  # scipy ships with filterpy; imported lazily
+
+    half = float(student_t.ppf(0.975, n - 1) * v.std(ddof=1) / math.sqrt(n))
+    return mean, mean - half, mean + half, n
