@@ -39,6 +39,12 @@ def generate(ctx: typer.Context) -> None:
 
 
 @app.command(context_settings=HYDRA_ARGS,
+             help=f"Train the GRU leader-state predictor with the paper's schedule. {OVERRIDES_HELP}")
+def train(ctx: typer.Context) -> None:
+    _stage("train", ctx)
+
+
+@app.command(context_settings=HYDRA_ARGS,
              help=f"Run the formation under packet loss for every estimator (Monte Carlo). {OVERRIDES_HELP}")
 def evaluate(ctx: typer.Context) -> None:
     _stage("evaluate", ctx)

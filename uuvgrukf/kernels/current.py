@@ -7,6 +7,7 @@ Shapes: per-episode parameters ``(B,)``; vehicle attitude ``(B, N)``; outputs ``
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,33 +15,44 @@ import numpy as np
 
 @dataclass(frozen=True)
 class CurrentParams:
-    speed: np.ndarray  # mean V_c [m/s], (B,)
-    direction: np.ndarray  # beta_c [rad], (B,)
-    vertical: np.ndarray  # alpha_c [rad], (B,)
+    base: np.ndarray  # V [cos a cos b, sin b, sin a cos b]: the mean current V_c^n [m/s], (B, 3)
     variation: float  # eps
     frequency: float  # omega [rad/s]
     gains: np.ndarray  # K_c diagonal [1/s], (3,)
 
 
+def make_current(
+    speed: np.ndarray, direction: np.ndarray, vertical: np.ndarray, variation: float, frequency: float,
+    gains: np.ndarray,
+) -> CurrentParams:
+    """Current parameters from per-episode speed V, direction beta_c and vertical angle alpha_c (Eq. 3)."""
+    ca, sa, cb, sb = np.cos(vertical), np.sin(vertical), np.cos(direction), np.sin(direction)
+    base = np.asarray(speed, float)[:, None] * np.stack([ca * cb, sb, sa * cb], -1)
+    return CurrentParams(base=base, variation=variation, frequency=frequency, gains=np.asarray(gains, float))
+
+
 def current_ned(p: CurrentParams, t: float) -> np.ndarray:
-    """Inertial current velocity V_c^n at ``t`` (MATH Eq. 3), ``(B, 3)``."""
-    V = p.speed * (1.0 + p.variation * np.sin(p.frequency * t))
-    ca, sa, cb, sb = np.cos(p.vertical), np.sin(p.vertical), np.cos(p.direction), np.sin(p.direction)
-    return V[:, None] * np.stack([ca * cb, sb, sa * cb], -1)
+    """Inertial current velocity V_c^n(t) = V (1 + eps sin(omega t)) [...] (MATH Eq. 3), ``(B, 3)``."""
+    return (1.0 + p.variation * math.sin(p.frequency * t)) * p.base
 
 
 def disturbance(p: CurrentParams, eta: np.ndarray, t: float) -> np.ndarray:
-    """d = [J1 K_c J1^T V_c^n; 0; 0] for every vehicle (MATH §2.6), ``(B, N, 5)``."""
-    vc = current_ned(p, t)[:, None, :]  # (B, 1, 3)
+    """d = [J1 K_c J1^T V_c^n; 0; 0] for every vehicle (MATH §2.6), ``(B, N, 5)``.
+
+    J1 = R_z(psi) R_y(theta), so J1^T and J1 are applied as two planar rotations each (fewer array ops).
+    """
+    scale = 1.0 + p.variation * math.sin(p.frequency * t)
+    vx, vy, vz = (scale * p.base[:, None, i] for i in range(3))  # V_c^n, (B, 1) each
     th, ps = eta[..., 3], eta[..., 4]
     ct, st, cp, sp = np.cos(th), np.sin(th), np.cos(ps), np.sin(ps)
-    # nu_c = J1^T V_c^n (MATH Eq. 4)
-    ub = cp * ct * vc[..., 0] + sp * ct * vc[..., 1] - st * vc[..., 2]
-    vb = -sp * vc[..., 0] + cp * vc[..., 1]
-    wb = cp * st * vc[..., 0] + sp * st * vc[..., 1] + ct * vc[..., 2]
-    ub, vb, wb = p.gains[0] * ub, p.gains[1] * vb, p.gains[2] * wb
+    a = cp * vx + sp * vy  # R_z^T: horizontal current in the heading frame
+    vb = cp * vy - sp * vx
+    ub = ct * a - st * vz  # R_y^T: body frame, nu_c = J1^T V_c^n (MATH Eq. 4)
+    wb = st * a + ct * vz
+    ub, vb, wb = p.gains[0] * ub, p.gains[1] * vb, p.gains[2] * wb  # K_c nu_c
+    a = ct * ub + st * wb  # back with R_y, then R_z: J1 (K_c nu_c)
     out = np.zeros(eta.shape)
-    out[..., 0] = cp * ct * ub - sp * vb + cp * st * wb  # J1 (K_c nu_c)
-    out[..., 1] = sp * ct * ub + cp * vb + sp * st * wb
-    out[..., 2] = -st * ub + ct * wb
+    out[..., 0] = cp * a - sp * vb
+    out[..., 1] = sp * a + cp * vb
+    out[..., 2] = ct * wb - st * ub
     return out

@@ -25,12 +25,20 @@ class PlantParams:
     current: CurrentParams | None  # None: no current
     substeps: int = 1
 
+    @property
+    def sin_amp(self) -> np.ndarray:
+        return self.amplitude * self.sin_weights
+
+    @property
+    def cos_amp(self) -> np.ndarray:
+        return self.amplitude * self.cos_weights
+
 
 def uncertainty(p: PlantParams, eta_dot: np.ndarray, t: float) -> np.ndarray:
     """Delta = -damping eta_dot + A [w_s sin(omega t + phase) + w_c cos(omega t + phase)] (MATH S2)."""
-    arg = (p.frequency * t + p.phase)[:, None, None]  # (B, 1, 1)
-    slow = p.amplitude * (p.sin_weights * np.sin(arg) + p.cos_weights * np.cos(arg))
-    return -p.damping * eta_dot + slow
+    arg = p.frequency * t + p.phase  # (B,)
+    slow = np.sin(arg)[:, None, None] * p.sin_amp + np.cos(arg)[:, None, None] * p.cos_amp
+    return slow - p.damping * eta_dot
 
 
 def acceleration(p: PlantParams, eta: np.ndarray, eta_dot: np.ndarray, u_lin: np.ndarray, t: float) -> np.ndarray:

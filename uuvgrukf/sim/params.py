@@ -9,7 +9,7 @@ import numpy as np
 
 from uuvgrukf.config import Config
 from uuvgrukf.kernels.controller import ControllerParams
-from uuvgrukf.kernels.current import CurrentParams
+from uuvgrukf.kernels.current import make_current
 from uuvgrukf.kernels.kinematics import body_to_ned
 from uuvgrukf.kernels.plant import PlantParams
 from uuvgrukf.kernels.reference import SpiralPlan, plan_at
@@ -88,7 +88,7 @@ def build_params(cfg: Config, episodes: Episodes, with_followers: bool = True) -
     )
     current = None
     if cur.enabled:
-        current = CurrentParams(
+        current = make_current(
             speed=episodes.current_speed, direction=episodes.current_direction,
             vertical=np.full(episodes.size, math.radians(cur.vertical_deg)),
             variation=cur.variation, frequency=cur.variation_frequency,

@@ -94,10 +94,11 @@ def rollout(
         des_dot = np.empty((B, N, 5))
         des_ddot = np.empty((B, N, 5))
         des_eta[:, 0], des_dot[:, 0], des_ddot[:, 0] = plan_eta, plan_dot, plan_ddot
-        if F:
-            des_eta[:, 1:], des_dot[:, 1:], des_ddot[:, 1:] = follower_desired(X_hat, offsets, plan_ddot[:, None])
-            true_eta, true_dot, _ = follower_desired(leader[:, None], offsets, plan_ddot[:, None])
-            rec["eta_d"][:, k, 1:], rec["eta_dot_d"][:, k, 1:] = true_eta, true_dot
+        if F:  # one call: [estimate used for control, true leader for the record]
+            both = np.stack([X_hat, np.broadcast_to(leader[:, None], X_hat.shape)], 1)  # (B, 2, F, 10)
+            d_eta, d_dot, d_ddot = follower_desired(both, offsets, plan_ddot[:, None, None])
+            des_eta[:, 1:], des_dot[:, 1:], des_ddot[:, 1:] = d_eta[:, 0], d_dot[:, 0], d_ddot[:, 0]
+            rec["eta_d"][:, k, 1:], rec["eta_dot_d"][:, k, 1:] = d_eta[:, 1], d_dot[:, 1]
         rec["eta_d"][:, k, 0], rec["eta_dot_d"][:, k, 0] = plan_eta, plan_dot
 
         if params.compensate_current and params.plant.current is not None:

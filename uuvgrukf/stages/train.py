@@ -14,7 +14,14 @@ from uuvgrukf import __version__, config
 from uuvgrukf.config import Config, Features, PredictorConfig
 from uuvgrukf.errors import UserError
 from uuvgrukf.io import atomic_path, write_json_atomic
-from uuvgrukf.predictor.features import Normaliser, expand_groups, history_length, make_windows, resample
+from uuvgrukf.predictor.features import (
+    N_STATE,
+    Normaliser,
+    expand_groups,
+    history_length,
+    make_windows,
+    resample,
+)
 from uuvgrukf.predictor.model import GRUPredictor
 from uuvgrukf.predictor.training import Predictor, fit, validation_report
 from uuvgrukf.stages.dataset import SCHEMA_VERSION, LeaderDataset, read_dataset
@@ -187,7 +194,7 @@ def load_predictor(path: str | Path, predictor_cfg: PredictorConfig) -> Predicto
                 f"checkpoint {path} was trained with predictor.{key}={have} but the config asks for "
                 f"predictor.{key}={want}; retrain with `uuvgrukf train` or set predictor.{key}={have}"
             )
-    model = GRUPredictor(10, saved.hidden, saved.layers, 10)
+    model = GRUPredictor(N_STATE, saved.hidden, saved.layers, N_STATE)
     try:
         model.load_state_dict(ckpt["state_dict"])
         normaliser = Normaliser.from_dict(ckpt["normaliser"])

@@ -1,0 +1,47 @@
+import numpy as np
+
+from uuvgrukf.kernels.formation import follower_desired, triangle_offsets, turn_radius
+
+
+def helix_leader(t, R=50.0, r=0.03, wz=0.1):
+    U = R * r
+    psi = r * t
+    eta = [R * np.sin(psi), R * (1 - np.cos(psi)), 10 + wz * t, -np.arctan(wz / U), psi]
+    eta_dot = [U * np.cos(psi), U * np.sin(psi), wz, 0.0, r]
+    return np.array(eta + eta_dot)
+
+
+def test_paper_numbers_of_the_triangle():
+    off = triangle_offsets(10.0, np.radians(30))
+    np.testing.assert_allclose(turn_radius(50.0, off), [55.68, 45.83], atol=5e-3)
+    eta_d, _, _ = follower_desired(helix_leader(0.0)[None], off, np.zeros((1, 5)))
+    np.testing.assert_allclose(eta_d[:, 4], [-0.1562, -0.1901], atol=1e-4)  # MATH §3.3
+
+
+def test_followers_sit_10m_behind_30deg_either_side_of_the_wake():
+    off = triangle_offsets(10.0, np.radians(30))
+    for t in (0.0, 123.4, 900.0):
+        X = helix_leader(t)
+        eta_d, _, _ = follower_desired(X[None], off, np.zeros((1, 5)))
+        rel = eta_d[:, :2] - X[:2]
+        assert np.allclose(np.linalg.norm(rel, axis=1), 10.0)
+        back = -np.array([np.cos(X[4]), np.sin(X[4])])  # the wake direction
+        bearing = np.degrees(np.arccos(rel @ back / 10.0))
+        np.testing.assert_allclose(bearing, [30.0, 30.0], atol=1e-9)
+        cross = np.cross(back, rel)
+        assert cross[0] * cross[1] < 0  # one each side
+
+
+def test_desired_velocity_and_acceleration_are_derivatives_of_the_desired_pose():
+    off = triangle_offsets(10.0, np.radians(30))
+    h = 1e-4
+    t = 321.0
+    acc = lambda tt: np.array([[-1.5 * 0.03 * np.sin(0.03 * tt), 1.5 * 0.03 * np.cos(0.03 * tt), 0, 0, 0]])  # noqa: E731
+    pose = lambda tt: follower_desired(helix_leader(tt)[None], off, acc(tt))  # noqa: E731
+    e_p, _, _ = pose(t + h)
+    e_m, _, _ = pose(t - h)
+    _, v, a = pose(t)
+    np.testing.assert_allclose((e_p - e_m) / (2 * h), v, atol=1e-6)
+    _, v_p, _ = pose(t + h)
+    _, v_m, _ = pose(t - h)
+    np.testing.assert_allclose((v_p - v_m) / (2 * h), a, atol=1e-6)
