@@ -2,7 +2,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from uuvgrukf.kernels.kinematics import J, J1, J_inv, body_to_ned, ned_to_body, rot_z, wrap_angle
+from uuvgrukf.kernels.kinematics import J1, J, J_inv, body_to_ned, ned_to_body, rot_z, wrap_angle
 
 angles = st.tuples(st.floats(-1.4, 1.4), st.floats(-20.0, 20.0))
 

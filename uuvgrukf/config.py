@@ -71,7 +71,7 @@ class ScenarioConfig:
 
     @property
     def n_steps(self) -> int:
-        return int(round(self.duration_s / self.dt)) + 1
+        return round(self.duration_s / self.dt) + 1
 
 
 @dataclass(frozen=True)

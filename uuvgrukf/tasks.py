@@ -29,7 +29,7 @@ FAILURES_ENV = "UUVGRUKF_FAILURES"
 HYDRA_FILES = {".hydra", "generate.log", "train.log", "evaluate.log"}
 
 
-class StageFailed(BaseException):  # noqa: N818 - a BaseException so Hydra's reporter lets it through
+class StageFailed(BaseException):
     """A single run failed on bad input: the CLI prints ``error: <message>`` and exits with status 2."""
 
 
@@ -105,19 +105,46 @@ TASKS = {"generate": generate_task, "train": train_task, "evaluate": evaluate_ta
 
 def _hydra_message(text: str) -> str:
     """Condense Hydra's multi-line error report into one line."""
+    import re
+
     lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    errors = [m.group(1) for ln in lines if (m := re.search(r"\b\w*(?:Error|Exception): (.+)$", ln))]
+    if errors:  # an exception Hydra reported with a traceback: keep its message
+        return errors[-1]
     lines = [ln for ln in lines if not ln.startswith(("Set the environment variable HYDRA_FULL_ERROR",
                                                       "Traceback", "File ", "full_key:", "object_type="))]
     return " ".join(lines[:2]) if lines else "invalid command line"
 
 
+_VALUE_OPTIONS = {"--cfg", "-c", "--package", "-p", "--config-path", "-cp", "--config-name", "-cn",
+                  "--config-dir", "-cd", "--info", "-i", "--experimental-rerun", "--shell-completion", "-sc"}
+
+
+def hydra_argv(args: list[str]) -> list[str]:
+    """Options first, then overrides: Hydra's argparse rejects overrides on both sides of ``-m``."""
+    options, overrides = [], []
+    i = 0
+    while i < len(args):
+        a = args[i]
+        if a.startswith("-"):
+            options.append(a)
+            nxt = args[i + 1] if i + 1 < len(args) else None
+            if a in _VALUE_OPTIONS and nxt is not None and not nxt.startswith("-") and "=" not in nxt:
+                options.append(nxt)
+                i += 1
+        else:
+            overrides.append(a)
+        i += 1
+    return options + overrides
+
+
 def run_stage(stage: str, args: list[str]) -> int:
     """Run a stage as a Hydra app with ``args`` as its command line; returns the exit status."""
     main = hydra.main(version_base="1.3", config_path="pkg://uuvgrukf.conf", config_name=stage)(TASKS[stage])
-    argv, sys.argv = sys.argv, [f"uuvgrukf {stage}", *args]
+    argv, sys.argv = sys.argv, [f"uuvgrukf {stage}", *hydra_argv(args)]
     failures = None
     if "-m" in args or "--multirun" in args:
-        fd, failures = _mkstemp()
+        failures = _mkstemp()
         os.environ[FAILURES_ENV] = failures
     captured = io.StringIO()
     code: int | str | None = 0
@@ -141,12 +168,12 @@ def run_stage(stage: str, args: list[str]) -> int:
     return 0
 
 
-def _mkstemp() -> tuple[int, str]:
+def _mkstemp() -> str:
     import tempfile
 
     fd, path = tempfile.mkstemp(prefix="uuvgrukf-failures-", suffix=".jsonl")
     os.close(fd)
-    return fd, path
+    return path
 
 
 def _report_failures(path: str) -> int:

@@ -75,7 +75,13 @@ def ned_to_body(eta: np.ndarray, eta_dot: np.ndarray) -> np.ndarray:
     ct, st, cp, sp = np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi)
     xd, yd, zd, thd, psd = (eta_dot[..., i] for i in range(5))
     return np.stack(
-        [cp * ct * xd + sp * ct * yd - st * zd, -sp * xd + cp * yd, cp * st * xd + sp * st * yd + ct * zd, thd, psd * ct],
+        [
+            cp * ct * xd + sp * ct * yd - st * zd,
+            -sp * xd + cp * yd,
+            cp * st * xd + sp * st * yd + ct * zd,
+            thd,
+            psd * ct,
+        ],
         -1,
     )
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import hashlib
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -74,6 +73,11 @@ def content_hash(frame: pd.DataFrame) -> str:
     return h.hexdigest()
 
 
+def _plain(v: object) -> object:
+    """A JSON-exact Python scalar (floats keep every bit through ``repr``)."""
+    return v.item() if isinstance(v, np.generic) else v
+
+
 def write_dataset(path: str | Path, frame: pd.DataFrame, episodes: pd.DataFrame, config_yaml: str) -> Path:
     """Write atomically with the schema and metadata of DESIGN §7."""
     path = Path(path)
@@ -85,7 +89,7 @@ def write_dataset(path: str | Path, frame: pd.DataFrame, episodes: pd.DataFrame,
             "version": __version__,
             "units": UNITS,
             "config": config_yaml,
-            "episodes": json.loads(episodes.to_json(orient="records")),
+            "episodes": [{k: _plain(v) for k, v in row.items()} for row in episodes.to_dict(orient="records")],
         }
     )
     table = table.replace_schema_metadata({**(table.schema.metadata or {}), **meta})

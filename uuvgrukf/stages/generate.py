@@ -18,6 +18,7 @@ import yaml
 
 from uuvgrukf.config import Config, to_dict
 from uuvgrukf.estimators.base import Ideal
+from uuvgrukf.io import ensure_writable
 from uuvgrukf.kernels.kinematics import ned_to_body
 from uuvgrukf.progress import progress
 from uuvgrukf.sim.params import EPISODE_FIELDS, Episodes, build_params, initial_state, paper_episodes
@@ -71,6 +72,7 @@ def assign_splits(n: int, fractions: list[float], seed: int) -> list[str]:
 def run_generate(cfg: Config) -> dict:
     """Simulate every leader episode in one batched rollout and write ``paths.dataset``."""
     start = time.perf_counter()
+    ensure_writable(cfg.paths.dataset)
     episodes = draw_episodes(cfg)
     params = build_params(cfg, episodes, with_followers=False)
     eta0, eta_dot0 = initial_state(cfg, params)

@@ -13,7 +13,7 @@ import torch
 from uuvgrukf import __version__, config
 from uuvgrukf.config import Config, Features, PredictorConfig
 from uuvgrukf.errors import UserError
-from uuvgrukf.io import atomic_path, write_json_atomic
+from uuvgrukf.io import atomic_path, ensure_writable, write_json_atomic
 from uuvgrukf.predictor.features import (
     N_STATE,
     Normaliser,
@@ -100,6 +100,8 @@ def run_train(cfg: Config) -> dict:
     start = time.perf_counter()
     p, tr = cfg.predictor, cfg.train
     ds = read_dataset(cfg.paths.dataset)
+    ensure_writable(cfg.paths.model)
+    ensure_writable(card_path(cfg.paths.model))
     train, val, split = _split(ds, cfg)
     log.info("training on %d windows, validating on %d (%s)", len(train[0]), len(val[0]), split)
     model, normaliser, history = fit(p, tr, train[:2], val[:2], cfg.seed)

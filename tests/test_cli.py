@@ -1,0 +1,120 @@
+"""The real CLI end to end on debug=tiny, and bad input: one-line ``error:``, exit 2, nothing written."""
+
+import json
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from conftest import assert_user_error, run_cli
+from uuvgrukf.stages.metrics import FOLLOWER_METRICS, METRICS
+
+
+@pytest.fixture(scope="module")
+def pipeline(tmp_path_factory):
+    """generate -> train -> evaluate (all five estimators) on debug=tiny in a fresh directory."""
+    cwd = tmp_path_factory.mktemp("pipeline")
+    for stage in ("generate", "train"):
+        proc = run_cli(stage, "debug=tiny", cwd=cwd)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+    proc = run_cli("evaluate", "debug=tiny", "hydra.run.dir=run", cwd=cwd)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return cwd
+
+
+def test_help_is_instant_and_imports_no_heavy_module():
+    code = (
+        "import sys\nsys.argv = ['uuvgrukf', '--help']\nfrom uuvgrukf.cli import main\n"
+        "try:\n    main()\nexcept SystemExit:\n    pass\n"
+        "print(sorted(m for m in ('torch', 'filterpy', 'scipy', 'hydra', 'pandas') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip().splitlines()[-1] == "[]"
+    for name in ("generate", "train", "evaluate"):
+        assert name in out
+
+
+def test_pipeline_outputs(pipeline):
+    run = pipeline / "run"
+    for name in ("timeseries.parquet", "metrics.parquet", "summary.json", "config.yaml"):
+        assert (run / name).exists(), name
+    assert not list(run.glob(".*.partial"))
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["estimators"] == ["ideal", "hold", "kf", "gru", "gru_kf"] and summary["episodes"] == 2
+    m = pd.read_parquet(run / "metrics.parquet")
+    assert {"episode", "estimator", "vehicle", "quantity", *METRICS, *FOLLOWER_METRICS} <= set(m.columns)
+    assert len(m) == 2 * 5 * 2 * 10 and set(m["vehicle"]) == {1, 2}
+    ts = pd.read_parquet(run / "timeseries.parquet")
+    T = 601
+    assert len(ts) == 1 * 5 * 3 * T
+    for c in ("x", "d_psi_dot", "e_x", "hat_psi", "broadcast", "received"):
+        assert c in ts.columns
+    ideal = ts[(ts.estimator == "ideal") & (ts.vehicle == 1)]
+    leader = ts[(ts.estimator == "ideal") & (ts.vehicle == 0)]
+    assert (ideal[["hat_x", "hat_psi"]].to_numpy() == leader[["x", "psi"]].to_numpy()).all()
+    assert ts["broadcast"].sum() == 5 * 3 * 16  # t = 0, 4, ..., 60 s
+    assert (ts["received"] <= ts["broadcast"]).all()
+    card = json.loads((pipeline / "data/models/gru.json").read_text())
+    assert card["lr_per_epoch"] == [1e-3, 1e-3]
+
+
+def test_same_seed_same_outputs(pipeline):
+    proc = run_cli("evaluate", "debug=tiny", "hydra.run.dir=run2", cwd=pipeline)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    a = pd.read_parquet(pipeline / "run" / "metrics.parquet")
+    b = pd.read_parquet(pipeline / "run2" / "metrics.parquet")
+    pd.testing.assert_frame_equal(a, b)
+
+
+def test_cfg_job_prints_the_config(pipeline):
+    proc = run_cli("evaluate", "debug=tiny", "--cfg", "job", cwd=pipeline)
+    assert proc.returncode == 0 and "loss_rate: 0.1" in proc.stdout and "duration_s: 60.0" in proc.stdout
+
+
+@pytest.mark.parametrize(
+    ("stage", "override", "needle"),
+    [
+        ("evaluate", "scenario.duration_s=-5", "scenario.duration_s"),
+        ("evaluate", "scenario.dt=0", "scenario.dt"),
+        ("evaluate", "controller.h=1.0", "h*(c1 + k) > 1/4"),
+        ("generate", "generate.episodes=0", "generate.episodes"),
+        ("evaluate", "evaluate.estimators=[ideal,nope]", "unknown estimator 'nope'"),
+        ("evaluate", "channel.loss_rate=1.5", "channel.loss_rate"),
+        ("evaluate", "channel.loss_rate=-0.1", "channel.loss_rate"),
+        ("evaluate", "channel.broadcast_period_s=4.05", "integer multiple"),
+        ("evaluate", "channel.kind=carrier_pigeon", "channel.kind"),
+        ("evaluate", "channel.los_rate=0.2", "channel.los_rate"),
+        ("train", "train.epochs=0", "train.epochs"),
+    ],
+)
+def test_bad_config_is_a_one_line_error(pipeline, stage, override, needle):
+    runs_before = sorted(p.name for p in (pipeline / "data" / "runs").glob("*")) if (pipeline / "data/runs").exists() else []
+    proc = run_cli(stage, "debug=tiny", override, "paths.dataset=bad/leader.parquet", cwd=pipeline) \
+        if stage == "generate" else run_cli(stage, "debug=tiny", override, cwd=pipeline)
+    assert_user_error(proc, needle)
+    assert not (pipeline / "bad").exists()
+    runs_after = sorted(p.name for p in (pipeline / "data" / "runs").glob("*")) if (pipeline / "data/runs").exists() else []
+    assert runs_after == runs_before  # no run directory left behind
+
+
+def test_unwritable_outputs(pipeline):
+    assert_user_error(run_cli("generate", "debug=tiny", "paths.dataset=/proc/nope/leader.parquet", cwd=pipeline),
+                      "/proc/nope")
+    assert_user_error(run_cli("evaluate", "debug=tiny", "evaluate.estimators=[ideal]", "hydra.run.dir=/proc/nope/run",
+                              cwd=pipeline), "/proc/nope")
+
+
+def test_gru_estimator_without_checkpoint_or_with_wrong_features(pipeline):
+    proc = run_cli("evaluate", "debug=tiny", "evaluate.estimators=[gru_kf]", "paths.model=none/gru.pt",
+                   "hydra.run.dir=fail1", cwd=pipeline)
+    assert_user_error(proc, "uuvgrukf train")
+    proc = run_cli("evaluate", "debug=tiny", "evaluate.estimators=[gru]", "predictor.features=absolute",
+                   "hydra.run.dir=fail2", cwd=pipeline)
+    assert_user_error(proc, "predictor.features")
+    assert not (pipeline / "fail1").exists() and not (pipeline / "fail2").exists()
+
+
+def test_missing_dataset_for_train(tmp_path):
+    assert_user_error(run_cli("train", "debug=tiny", cwd=tmp_path), "uuvgrukf generate")
+    assert not (tmp_path / "data" / "models").exists() or not list((tmp_path / "data" / "models").iterdir())
