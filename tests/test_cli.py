@@ -6,8 +6,8 @@ import sys
 
 import pandas as pd
 import pytest
-
 from conftest import assert_user_error, run_cli
+
 from uuvgrukf.stages.metrics import FOLLOWER_METRICS, METRICS
 
 
@@ -89,13 +89,13 @@ def test_cfg_job_prints_the_config(pipeline):
     ],
 )
 def test_bad_config_is_a_one_line_error(pipeline, stage, override, needle):
-    runs_before = sorted(p.name for p in (pipeline / "data" / "runs").glob("*")) if (pipeline / "data/runs").exists() else []
-    proc = run_cli(stage, "debug=tiny", override, "paths.dataset=bad/leader.parquet", cwd=pipeline) \
-        if stage == "generate" else run_cli(stage, "debug=tiny", override, cwd=pipeline)
+    runs = pipeline / "data" / "runs"
+    runs_before = sorted(p.name for p in runs.glob("*"))
+    extra = ["paths.dataset=bad/leader.parquet"] if stage == "generate" else []
+    proc = run_cli(stage, "debug=tiny", override, *extra, cwd=pipeline)
     assert_user_error(proc, needle)
     assert not (pipeline / "bad").exists()
-    runs_after = sorted(p.name for p in (pipeline / "data" / "runs").glob("*")) if (pipeline / "data/runs").exists() else []
-    assert runs_after == runs_before  # no run directory left behind
+    assert sorted(p.name for p in runs.glob("*")) == runs_before  # no run directory left behind
 
 
 def test_unwritable_outputs(pipeline):

@@ -6,8 +6,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import yaml
-
 from conftest import short_config
+
 from uuvgrukf.config import GenerateConfig, PathsConfig
 from uuvgrukf.errors import UserError
 from uuvgrukf.stages.dataset import COLUMNS, SCHEMA_VERSION, read_dataset

@@ -4,8 +4,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 from conftest import short_config
+
 from uuvgrukf.config import Config, CurrentConfig, GenerateConfig, PlantConfig
 from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.base import Ideal

@@ -1,0 +1,32 @@
+"""The configs ship inside the installed package: a wheel installed outside the checkout runs a stage."""
+
+import os
+import subprocess
+import sys
+import zipfile
+
+from conftest import REPO
+
+
+def test_wheel_ships_conf_and_runs_outside_the_checkout(tmp_path):
+    wheels = tmp_path / "wheels"
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w",
+                    str(wheels), str(REPO)], check=True, capture_output=True)
+    (wheel,) = wheels.glob("uuvgrukf-*.whl")
+    names = zipfile.ZipFile(wheel).namelist()
+    for cfg in ("uuvgrukf/conf/evaluate.yaml", "uuvgrukf/conf/channel/bernoulli.yaml",
+                "uuvgrukf/conf/debug/tiny.yaml", "uuvgrukf/conf/experiment/paper.yaml"):
+        assert cfg in names, cfg
+    target = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target), str(wheel)],
+                   check=True, capture_output=True)
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    # the installed copy comes first on the path; dependencies come from this environment
+    env = {**os.environ, "PYTHONPATH": str(target)}
+    code = ("import uuvgrukf, sys; assert 'site' in uuvgrukf.__file__, uuvgrukf.__file__\n"
+            "from uuvgrukf.cli import main; main()")
+    proc = subprocess.run([sys.executable, "-c", code, "generate", "debug=tiny", "generate.episodes=2",
+                           "scenario.duration_s=10"], cwd=work, env=env, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert (work / "data" / "leader.parquet").exists()
