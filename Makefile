@@ -8,6 +8,9 @@ ARGS    ?=
 
 .DEFAULT_GOAL := help
 .PHONY: help setup test test-slow lint bench demo sweep paper clean
+DEMO_RUN  := data/runs/demo
+SWEEP_DIR := data/sweeps/loss_rate
+PAPER_RUN := data/runs/paper
 
 help: ## show this help
 	@grep -E '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*?## "}; {printf "  make %-10s %s\n", $$1, $$2}'
@@ -33,9 +36,26 @@ lint: $(STAMP) ## ruff
 bench: $(STAMP) ## benchmarks: batched vs one-episode throughput, KF backends, training, pipeline
 	$(BIN)/python benchmarks/bench.py $(ARGS)
 
-demo: $(STAMP) ## generate -> evaluate on defaults
+demo: $(STAMP) ## the whole pipeline on defaults: generate -> train -> evaluate -> report
 	$(BIN)/uuvgrukf generate
-	$(BIN)/uuvgrukf evaluate hydra.run.dir=data/runs/demo
+	$(BIN)/uuvgrukf train
+	$(BIN)/uuvgrukf evaluate hydra.run.dir=$(DEMO_RUN)
+	$(BIN)/uuvgrukf report $(DEMO_RUN)
+	@echo "report: $(DEMO_RUN)/report/report.md (and report.html)"
+
+sweep: $(STAMP) ## loss-rate sweep (0..0.5) with the joblib launcher, then its report (needs `make demo` first)
+	@test -f data/models/gru.pt || { echo "error: no model at data/models/gru.pt; run make demo (or uuvgrukf generate && uuvgrukf train) first"; exit 2; }
+	rm -rf $(SWEEP_DIR)
+	$(BIN)/uuvgrukf evaluate -m channel.loss_rate=0,0.1,0.2,0.3,0.5 hydra/launcher=joblib hydra.sweep.dir=$(SWEEP_DIR) evaluate.progress=false
+	$(BIN)/uuvgrukf report $(SWEEP_DIR)
+	@echo "report: $(SWEEP_DIR)/report/report.md"
+
+paper: $(STAMP) ## the experiment=paper preset end to end (one trajectory, absolute features)
+	$(BIN)/uuvgrukf generate experiment=paper
+	$(BIN)/uuvgrukf train experiment=paper
+	$(BIN)/uuvgrukf evaluate experiment=paper hydra.run.dir=$(PAPER_RUN)
+	$(BIN)/uuvgrukf report $(PAPER_RUN)
+	@echo "report: $(PAPER_RUN)/report/report.md"
 
 clean: ## remove generated data (keeps .venv)
 	rm -rf data/leader.parquet data/models data/runs data/sweeps data/logs data/paper
