@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 
 _limits = None  # keep the threadpoolctl limiter alive for the life of the process
+_applied: int | None = None
 
 
 def resolve_threads(threads: int | None, parallel_job: bool) -> int:
@@ -19,12 +20,18 @@ def apply_threads(n: int, torch: bool = False) -> None:
 
     torch is imported only when asked for, so stages without a GRU never load it.
     """
-    global _limits
+    global _limits, _applied
     from threadpoolctl import threadpool_limits
 
+    _applied = n
     _limits = threadpool_limits(limits=n)
     os.environ["OMP_NUM_THREADS"] = str(n)
     if torch:
         import torch as _torch
 
         _torch.set_num_threads(n)
+
+
+def applied_threads() -> int | None:
+    """The thread count the current stage applied (None outside a stage)."""
+    return _applied

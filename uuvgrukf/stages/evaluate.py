@@ -22,6 +22,7 @@ from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.registry import build_estimator
 from uuvgrukf.kernels import channel
 from uuvgrukf.progress import progress
+from uuvgrukf.runtime import applied_threads
 from uuvgrukf.sim.params import build_params, initial_state, paper_episodes
 from uuvgrukf.sim.rollout import Record, RolloutInputs, rollout
 from uuvgrukf.stages import metrics as M
@@ -185,7 +186,8 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike) -> dict:
         "schema_version": SCHEMA_VERSION, "kind": KIND, "version": __version__, "seed": cfg.seed,
         "episodes": E, "estimators": names, "steps": int(rec.t.shape[0]), "dt": cfg.scenario.dt,
         "channel": to_dict(cfg.channel), "transition": cfg.kalman.transition.value,
-        "features": cfg.predictor.features.value, "wall_s": None, "summary": summarise(table, names),
+        "features": cfg.predictor.features.value, "threads": applied_threads(), "wall_s": None,
+        "summary": summarise(table, names),
     }
     summary["wall_s"] = time.perf_counter() - start
     out = Path(out_dir)
