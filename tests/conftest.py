@@ -16,8 +16,10 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def short_config(duration_s: float = 60.0, **groups) -> Config:
+    """The default config cut to ``duration_s``; metrics start at min(100 s, duration / 2)."""
     cfg = Config()
-    cfg = replace(cfg, scenario=replace(cfg.scenario, duration_s=duration_s))
+    cfg = replace(cfg, scenario=replace(cfg.scenario, duration_s=duration_s),
+                  metrics=replace(cfg.metrics, t0_s=min(cfg.metrics.t0_s, duration_s / 2)))
     return replace(cfg, **groups) if groups else cfg
 
 

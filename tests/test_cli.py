@@ -46,14 +46,14 @@ def test_pipeline_outputs(pipeline):
     assert {"episode", "estimator", "vehicle", "quantity", *METRICS, *FOLLOWER_METRICS} <= set(m.columns)
     assert len(m) == 2 * 5 * 2 * 10 and set(m["vehicle"]) == {1, 2}
     ts = pd.read_parquet(run / "timeseries.parquet")
-    T = 601
+    T = 600
     assert len(ts) == 1 * 5 * 3 * T
     for c in ("x", "d_psi_dot", "e_x", "hat_psi", "broadcast", "received"):
         assert c in ts.columns
     ideal = ts[(ts.estimator == "ideal") & (ts.vehicle == 1)]
     leader = ts[(ts.estimator == "ideal") & (ts.vehicle == 0)]
     assert (ideal[["hat_x", "hat_psi"]].to_numpy() == leader[["x", "psi"]].to_numpy()).all()
-    assert ts["broadcast"].sum() == 5 * 3 * 16  # t = 0, 4, ..., 60 s
+    assert ts["broadcast"].sum() == 5 * 3 * 15  # t = 0, 4, ..., 56 s
     assert (ts["received"] <= ts["broadcast"]).all()
     card = json.loads((pipeline / "data/models/gru.json").read_text())
     assert card["lr_per_epoch"] == [1e-3, 1e-3]

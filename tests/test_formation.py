@@ -28,7 +28,7 @@ def test_followers_sit_10m_behind_30deg_either_side_of_the_wake():
         back = -np.array([np.cos(X[4]), np.sin(X[4])])  # the wake direction
         bearing = np.degrees(np.arccos(rel @ back / 10.0))
         np.testing.assert_allclose(bearing, [30.0, 30.0], atol=1e-9)
-        cross = np.cross(back, rel)
+        cross = back[0] * rel[:, 1] - back[1] * rel[:, 0]
         assert cross[0] * cross[1] < 0  # one each side
 
 

@@ -71,7 +71,9 @@ class ScenarioConfig:
 
     @property
     def n_steps(self) -> int:
-        return round(self.duration_s / self.dt) + 1
+        """Control steps k = 0 .. K-1 at t = k dt, K = duration / dt: 1500 s -> 15000 steps and 375 broadcasts
+        at t = 0, 4, ..., 1496 s (MATH §5)."""
+        return max(1, round(self.duration_s / self.dt))
 
 
 @dataclass(frozen=True)
@@ -399,6 +401,8 @@ def validate(cfg: Config) -> None:
         _range2(f"generate.{name}", getattr(g, name))
     _require(g.radius[0] > 0 and g.yaw_rate[0] > 0, "generate.radius and generate.yaw_rate must be > 0")
     _require(g.current_speed[0] >= 0, "generate.current_speed must be >= 0")
+    _require(0 <= cfg.metrics.t0_s < s.duration_s,
+             f"metrics.t0_s ({cfg.metrics.t0_s}) must be in [0, scenario.duration_s = {s.duration_s})")
     _require(ev.episodes >= 1, f"evaluate.episodes must be >= 1, got {ev.episodes}")
     _require(len(ev.estimators) >= 1, "evaluate.estimators must name at least one estimator")
     for e in ev.estimators:
