@@ -8,6 +8,8 @@ only when it runs. Trailing arguments of ``generate``, ``train`` and ``evaluate`
 from __future__ import annotations
 
 import sys
+from pathlib import Path
+from typing import Annotated
 
 import typer
 
@@ -48,6 +50,28 @@ def train(ctx: typer.Context) -> None:
              help=f"Run the formation under packet loss for every estimator (Monte Carlo). {OVERRIDES_HELP}")
 def evaluate(ctx: typer.Context) -> None:
     _stage("evaluate", ctx)
+
+
+@app.command(no_args_is_help=True)
+def report(
+    dirs: Annotated[list[Path], typer.Argument(
+        help="Evaluate run or sweep directories. One run directory: the full report (paper claims, estimator "
+             "comparison, Figs. 8-11). A sweep directory, or several directories: one sweep report (the "
+             "comparison per job and each metric against the swept parameter).",
+        show_default=False)],
+    out: Annotated[Path | None, typer.Option(
+        "--out", help="Report directory (default: <first directory>/report).", show_default=False)] = None,
+) -> None:
+    """Write report.md, report.html, figures/*.png and tables/*.csv from evaluate results."""
+    from uuvgrukf.errors import UserError
+    from uuvgrukf.stages.report import run_report
+
+    try:
+        path = run_report(dirs, out)
+    except UserError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise typer.Exit(2) from None
+    print(path)
 
 
 def main() -> None:

@@ -155,10 +155,15 @@ def timeseries_table(rec: Record, names: list[str], E: int, n_save: int) -> pd.D
 
 
 def summarise(table: pd.DataFrame, names: list[str]) -> dict:
-    """Per estimator, metric and quantity: mean and 95 % interval over episodes of the worst follower."""
+    """Per estimator, metric and quantity: mean and 95 % interval over episodes of the worst follower.
+
+    ``n`` counts the episodes with a finite value; ``n_nan`` those without (a settling time that never came).
+    """
     out: dict = {}
     worst = table.groupby(["estimator", "episode", "quantity"], observed=True)
-    agg = {k: "max" for k in M.METRICS} | {"min_separation_m": "min", "realised_loss_rate": "mean"}
+    # NaN (a follower that never settles) must win the max: pandas' "max" would skip it
+    nan_max = lambda v: float(np.max(v.to_numpy()))  # noqa: E731
+    agg = {k: nan_max for k in M.METRICS} | {"min_separation_m": "min", "realised_loss_rate": "mean"}
     per_episode = worst.agg(agg).reset_index()
     for est in names:
         sub = per_episode[per_episode["estimator"] == est]
@@ -166,8 +171,9 @@ def summarise(table: pd.DataFrame, names: list[str]) -> dict:
         for metric in M.METRICS:
             entry[metric] = {}
             for q in M.QUANTITIES:
-                mean, lo, hi, n = M.interval95(sub.loc[sub["quantity"] == q, metric].to_numpy())
-                entry[metric][q] = {"mean": mean, "ci95": [lo, hi], "n": n}
+                values = sub.loc[sub["quantity"] == q, metric].to_numpy()
+                mean, lo, hi, n = M.interval95(values)
+                entry[metric][q] = {"mean": mean, "ci95": [lo, hi], "n": n, "n_nan": int(np.isnan(values).sum())}
         for metric in M.FOLLOWER_METRICS:
             vals = sub.loc[sub["quantity"] == "x", metric].to_numpy()
             mean, lo, hi, n = M.interval95(vals)
