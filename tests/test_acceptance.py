@@ -20,7 +20,7 @@ def ideal_run():
 
 
 def test_paper_section_5_1_ideal_communication(ideal_run):
-    cfg, rec, table = ideal_run
+    _, _, table = ideal_run
     pos = table[table.quantity.isin(["x", "y", "z"])]
     settle = pos.groupby("vehicle", observed=True)["settle_time_s"].max()
     assert ((settle > 30.0) & (settle < 70.0)).all(), settle  # MATH §10 row 1 (paper: 46 s)
