@@ -27,6 +27,6 @@ def test_wheel_ships_conf_and_runs_outside_the_checkout(tmp_path):
     code = ("import uuvgrukf, sys; assert 'site' in uuvgrukf.__file__, uuvgrukf.__file__\n"
             "from uuvgrukf.cli import main; main()")
     proc = subprocess.run([sys.executable, "-c", code, "generate", "debug=tiny", "generate.episodes=2",
-                           "scenario.duration_s=10"], cwd=work, env=env, capture_output=True, text=True)
+                           "scenario.duration_s=30"], cwd=work, env=env, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert (work / "data" / "leader.parquet").exists()
