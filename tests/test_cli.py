@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pandas as pd
 import pytest
 from conftest import assert_user_error, run_cli
@@ -57,6 +58,17 @@ def test_pipeline_outputs(pipeline):
     assert (ts["received"] <= ts["broadcast"]).all()
     card = json.loads((pipeline / "data/models/gru.json").read_text())
     assert card["lr_per_epoch"] == [1e-3, 1e-3]
+    floor = np.repeat([0.25, 1e-4, 2.5e-3, 4e-6], [3, 2, 3, 2])  # kalman.r_gru_floor (MATH §7)
+    np.testing.assert_allclose(summary["r_gru"], np.maximum(card["r_gru_raw"], floor))
+
+
+def test_r_gru_floor_is_applied_at_evaluate_time(pipeline):
+    proc = run_cli("evaluate", "debug=tiny", "evaluate.estimators=[gru_kf]", "kalman.r_gru_floor=[1.0,1.0,1.0,1.0]",
+                   "hydra.run.dir=floor", cwd=pipeline)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    summary = json.loads((pipeline / "floor" / "summary.json").read_text())
+    card = json.loads((pipeline / "data/models/gru.json").read_text())
+    np.testing.assert_allclose(summary["r_gru"], np.maximum(card["r_gru_raw"], 1.0))
 
 
 def test_same_seed_same_outputs(pipeline):

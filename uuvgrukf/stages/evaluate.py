@@ -10,6 +10,7 @@ import contextlib
 import logging
 import os
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -69,13 +70,18 @@ def load_predictor_for(cfg: Config):
             f"predictor.sample_period_s ({cfg.predictor.sample_period_s}) must equal "
             f"channel.broadcast_period_s ({cfg.channel.broadcast_period_s}) for the GRU estimators"
         )
-    return load_predictor(cfg.paths.model, cfg.predictor)
+    predictor = load_predictor(cfg.paths.model, cfg.predictor)
+    # R_gru = the validation residuals floored with THIS run's kalman.r_gru_floor (MATH §7), so the floor can be
+    # changed or swept without retraining
+    floor = np.repeat(np.asarray(cfg.kalman.r_gru_floor, float), [3, 2, 3, 2])
+    return replace(predictor, r_gru=np.maximum(predictor.r_gru_raw, floor))
 
 
-def simulate(cfg: Config, show_progress: bool = True) -> tuple[Record, list[str], int]:
+def simulate(cfg: Config, show_progress: bool = True, predictor=None) -> tuple[Record, list[str], int]:
     """One batched rollout of every estimator on every episode: (record, estimator names, episodes)."""
     names, E = list(cfg.evaluate.estimators), cfg.evaluate.episodes
-    predictor = load_predictor_for(cfg) if any(n in GRU_ESTIMATORS for n in names) else None
+    if predictor is None and any(n in GRU_ESTIMATORS for n in names):
+        predictor = load_predictor_for(cfg)
     S = len(names)
     params = build_params(cfg, paper_episodes(cfg, E).tile(S))
     eta0, eta_dot0 = initial_state(cfg, params)
@@ -185,7 +191,8 @@ def summarise(table: pd.DataFrame, names: list[str]) -> dict:
 def run_evaluate(cfg: Config, out_dir: str | os.PathLike) -> dict:
     """Simulate and write the four outputs of DESIGN §8 into ``out_dir`` (each written atomically)."""
     start = time.perf_counter()
-    rec, names, E = simulate(cfg, show_progress=cfg.evaluate.progress)
+    predictor = load_predictor_for(cfg) if any(n in GRU_ESTIMATORS for n in cfg.evaluate.estimators) else None
+    rec, names, E = simulate(cfg, show_progress=cfg.evaluate.progress, predictor=predictor)
     table = metrics_table(cfg, rec, names, E)
     series = timeseries_table(rec, names, E, cfg.evaluate.save_timeseries)
     summary = {
@@ -193,6 +200,7 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike) -> dict:
         "episodes": E, "estimators": names, "steps": int(rec.t.shape[0]), "dt": cfg.scenario.dt,
         "channel": to_dict(cfg.channel), "transition": cfg.kalman.transition.value,
         "features": cfg.predictor.features.value, "threads": applied_threads(), "wall_s": None,
+        "r_gru": None if predictor is None else [float(v) for v in predictor.r_gru],
         "summary": summarise(table, names),
     }
     summary["wall_s"] = time.perf_counter() - start

@@ -620,12 +620,18 @@ def _uuv(vehicle: int) -> str:
     return f"UUV{vehicle + 1}"
 
 
-def _rgru_text(card: dict | None) -> str:
-    if card is None or not card.get("r_gru"):
-        return "not known (model card not found)"
+def _rgru_text(card: dict | None, summary: dict | None = None) -> str:
+    """R_gru as the run used it (summary.json), else as the model card stored it."""
+    used = (summary or {}).get("r_gru")
+    if used:
+        values, source = used, "floored with this run's kalman.r_gru_floor; as used by the run"
+    elif card is not None and card.get("r_gru"):
+        values, source = card["r_gru"], "floored; from the model card"
+    else:
+        return "not known (no GRU estimator in the run and no model card found)"
     units = ["m²"] * 3 + ["rad²"] * 2 + ["(m/s)²"] * 3 + ["(rad/s)²"] * 2
-    parts = [f"{q} {_fmt(v)} {u}" for q, v, u in zip(M.QUANTITIES, card["r_gru"], units, strict=False)]
-    return "diag(" + ", ".join(parts) + ") (floored; from the model card)"
+    parts = [f"{q} {_fmt(v)} {u}" for q, v, u in zip(M.QUANTITIES, values, units, strict=False)]
+    return "diag(" + ", ".join(parts) + f") ({source})"
 
 
 def _channel_text(ch: dict) -> str:
@@ -768,7 +774,7 @@ def report_run(run: Run, out: Path) -> Path:
         f"channel: {_channel_text(s.get('channel') or cfg.get('channel') or {})}; "
         f"**realised loss rate** {loss.text()} (mean over followers, 95 % interval over episodes)",
         f"KF transition: `{s.get('transition')}`; GRU features: `{s.get('features')}`",
-        f"R_gru: {_rgru_text(card)}" + (f" — `{card_where}`" if card else f" — {card_where}")
+        f"R_gru: {_rgru_text(card, s)}" + (f" — `{card_where}`" if card else f" — {card_where}")
         + ("" if set(GRU_ESTIMATORS) & set(run.estimators) else " (not used: no GRU estimator in this run)"),
         f"metrics (DESIGN §9): after t0 = {m.get('t0_s')} s; settling bands position {m.get('band_position')} m "
         f"(ideal) / {m.get('band_position_loss')} m (with loss), angle {m.get('band_angle')} rad, speed "
@@ -936,7 +942,7 @@ def report_sweep(jobs: list[Run | Failed], out: Path, dirs: Sequence[Path]) -> P
         f"{', '.join(sorted({str(r.summary.get('episodes')) for r in runs}))}",
         f"KF transition: {', '.join(sorted({str(r.summary.get('transition')) for r in runs}))}; GRU features: "
         f"{', '.join(sorted({str(r.summary.get('features')) for r in runs}))}; R_gru: "
-        f"{_rgru_text(find_model_card(first)[0])} (first job)",
+        f"{_rgru_text(find_model_card(first)[0], first.summary)} (first job)",
         f"report by uuvgrukf {__version__}; results by "
         f"{', '.join(sorted({str(r.summary.get('version')) for r in runs}))}",
     ])
