@@ -98,6 +98,8 @@ def test_cfg_job_prints_the_config(pipeline):
         ("evaluate", "channel.kind=carrier_pigeon", "channel.kind"),
         ("evaluate", "channel.los_rate=0.2", "channel.los_rate"),
         ("train", "train.epochs=0", "train.epochs"),
+        ("evaluate", "controller.h=1e6", "non-finite state in episode 0"),
+        ("evaluate", "scenario.followers_init=[[nan,0,0,0,0,1],[0,0,0,0,0,1]]", "expected a finite number"),
     ],
 )
 def test_bad_config_is_a_one_line_error(pipeline, stage, override, needle):
