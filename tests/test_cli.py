@@ -132,3 +132,15 @@ def test_gru_estimator_without_checkpoint_or_with_wrong_features(pipeline):
 def test_missing_dataset_for_train(tmp_path):
     assert_user_error(run_cli("train", "debug=tiny", cwd=tmp_path), "uuvgrukf generate")
     assert not (tmp_path / "data" / "models").exists() or not list((tmp_path / "data" / "models").iterdir())
+
+
+def test_estimators_without_a_model_never_import_torch(pipeline):
+    code = (
+        "import sys\nfrom uuvgrukf.tasks import run_stage\n"
+        "rc = run_stage('evaluate', ['debug=tiny', 'evaluate.estimators=[ideal,hold,kf]', 'paths.model=none.pt',"
+        " 'hydra.run.dir=notorch'])\n"
+        "print(rc, 'torch' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=pipeline, capture_output=True, text=True)
+    assert out.stdout.strip().splitlines()[-1] == "0 False", out.stdout[-1000:] + out.stderr[-1000:]
+    assert (pipeline / "notorch" / "summary.json").exists()

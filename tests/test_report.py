@@ -56,6 +56,8 @@ def work(tmp_path_factory) -> Path:
         if sweep.poll() is None:
             sweep.kill()
     assert sweep.returncode == 0, (out[-2000:], err[-3000:])
+    for job in (0, 1):  # a parallel launcher runs each job with one thread (DESIGN §10)
+        assert json.loads((cwd / f"sweep/{job}/summary.json").read_text())["threads"] == 1
     return cwd
 
 

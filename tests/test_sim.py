@@ -84,3 +84,20 @@ def test_non_finite_state_names_episode_vehicle_and_time():
     with pytest.raises(NonFiniteStateError, match=r"episode 1.*vehicle 2.*t = 0\.00 s") as info:
         rollout(p, Ideal(), eta0, eta_dot0, inputs, row_names=["episode 0", "episode 1"])
     assert isinstance(info.value, UserError)
+
+
+def test_any_number_of_followers():
+    """N is taken from the formation config: three followers in a row behind the leader."""
+    from uuvgrukf.config import FormationConfig, ScenarioConfig
+
+    cfg = short_config(120.0)
+    offsets = [[-10.0, 0.0, 0.0], [-20.0, 0.0, 0.0], [-10.0, 8.0, 2.0]]
+    init = [[-10.0, 0.0, 10.0, 0.0, 0.0, 1.5], [-20.0, 0.0, 10.0, 0.0, 0.0, 1.5], [-10.0, 8.0, 12.0, 0.0, 0.0, 1.5]]
+    cfg = replace(cfg, formation=replace(FormationConfig(), offsets=offsets),
+                  scenario=replace(cfg.scenario, followers_init=init))
+    assert isinstance(cfg.scenario, ScenarioConfig)
+    rec = run(cfg, paper_episodes(cfg, 2))
+    assert rec.eta.shape[2] == 4 and rec.hat.shape[2] == 3
+    late = rec.t >= 60.0
+    err = rec.eta[:, late, 1:, :3] - rec.eta_d[:, late, 1:, :3]
+    assert np.abs(err).max() < 0.1
