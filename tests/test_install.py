@@ -1,6 +1,7 @@
 """The configs ship inside the installed package: a wheel installed outside the checkout runs a stage."""
 
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -9,9 +10,15 @@ from conftest import REPO
 
 
 def test_wheel_ships_conf_and_runs_outside_the_checkout(tmp_path):
+    src = tmp_path / "src"  # build from a copy, so the test leaves no build/ folder in the checkout
+    src.mkdir()
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(REPO / name, src / name)
+    for pkg in ("uuvgrukf", "conf"):
+        shutil.copytree(REPO / pkg, src / pkg, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
     wheels = tmp_path / "wheels"
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w",
-                    str(wheels), str(REPO)], check=True, capture_output=True)
+                    str(wheels), str(src)], check=True, capture_output=True)
     (wheel,) = wheels.glob("uuvgrukf-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     for cfg in ("uuvgrukf/conf/evaluate.yaml", "uuvgrukf/conf/channel/bernoulli.yaml",
