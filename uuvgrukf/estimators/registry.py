@@ -9,19 +9,14 @@ from uuvgrukf.estimators.base import Estimator, Ideal, Stacked
 from uuvgrukf.estimators.kf_backends import make_backend
 from uuvgrukf.estimators.strategies import MODES, Hold, KalmanFamily, Predictor
 from uuvgrukf.kernels.kalman import transition_matrix
-
-
-def _diag4(v: list[float]) -> np.ndarray:
-    """Expand (position, angle, speed, rate) values to the 10 features of X = [eta; eta_dot]."""
-    pos, ang, spd, rate = v
-    return np.array([pos] * 3 + [ang] * 2 + [spd] * 3 + [rate] * 2, dtype=float)
+from uuvgrukf.predictor.features import expand_groups
 
 
 def r_true(cfg: Config) -> np.ndarray:
     """R for a received packet: the positioning-noise covariance, or the near-reset R_true (MATH §7)."""
     if cfg.channel.noise is not None:
-        return np.diag(np.maximum(_diag4(cfg.channel.noise) ** 2, _diag4(cfg.kalman.r_true)))
-    return np.diag(_diag4(cfg.kalman.r_true))
+        return np.diag(np.maximum(expand_groups(cfg.channel.noise) ** 2, expand_groups(cfg.kalman.r_true)))
+    return np.diag(expand_groups(cfg.kalman.r_true))
 
 
 def build_estimator(cfg: Config, names: list[str], episodes: int, predictor: Predictor | None) -> Estimator:
@@ -36,7 +31,7 @@ def build_estimator(cfg: Config, names: list[str], episodes: int, predictor: Pre
     if kalman:
         k = cfg.kalman
         A = transition_matrix(cfg.scenario.dt)
-        Q = np.diag(_diag4(k.q if k.transition is Transition.kinematic else k.q_cv))
+        Q = np.diag(expand_groups(k.q if k.transition is Transition.kinematic else k.q_cv))
         backend = make_backend(k.backend.value, A=A, Q=Q, transition=k.transition.value, dt=cfg.scenario.dt)
         modes = [n for n in kalman for _ in range(episodes)]
         family = KalmanFamily(modes, backend, P0=k.p0 * np.eye(10), R_true=r_true(cfg), predictor=predictor)

@@ -22,6 +22,7 @@ from uuvgrukf.config import GRU_ESTIMATORS, ChannelKind, Config, to_dict
 from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.registry import build_estimator
 from uuvgrukf.kernels import channel
+from uuvgrukf.predictor.features import expand_groups
 from uuvgrukf.progress import progress
 from uuvgrukf.runtime import applied_threads
 from uuvgrukf.sim.params import build_params, initial_state, paper_episodes
@@ -56,7 +57,7 @@ def draw_channel(cfg: Config, n_episodes: int, n_followers: int) -> tuple[np.nda
     received = channel.received_mask(broadcast, lost)
     noise = None
     if ch.noise is not None:
-        sigma = np.repeat(np.asarray(ch.noise, float), [3, 2, 3, 2])
+        sigma = expand_groups(ch.noise)
         noise = Streams(cfg.seed).rng("noise").normal(size=(n_episodes, shape[1], 1, 10)) * sigma
     return broadcast, received, noise
 
@@ -73,7 +74,7 @@ def load_predictor_for(cfg: Config):
     predictor = load_predictor(cfg.paths.model, cfg.predictor)
     # R_gru = the validation residuals floored with THIS run's kalman.r_gru_floor (MATH §7), so the floor can be
     # changed or swept without retraining
-    floor = np.repeat(np.asarray(cfg.kalman.r_gru_floor, float), [3, 2, 3, 2])
+    floor = expand_groups(cfg.kalman.r_gru_floor)
     return replace(predictor, r_gru=np.maximum(predictor.r_gru_raw, floor))
 
 
