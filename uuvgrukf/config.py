@@ -84,11 +84,12 @@ class FormationConfig:
     offsets: list[list[float]] | None = None
 
     def offset_array(self) -> list[list[float]]:
+        """Follower offsets [rho_x, rho_y, dz]: explicit, or the paper's triangle (MATH Eq. 31)."""
         if self.offsets is not None:
             return [list(o) for o in self.offsets]
-        b = math.radians(self.angle_deg)
-        rx, ry = -self.distance * math.cos(b), self.distance * math.sin(b)
-        return [[rx, -ry, 0.0], [rx, ry, 0.0]]  # UUV2 aft-port, UUV3 aft-starboard
+        from uuvgrukf.kernels.formation import triangle_offsets
+
+        return triangle_offsets(self.distance, math.radians(self.angle_deg)).tolist()
 
 
 @dataclass(frozen=True)

@@ -80,12 +80,6 @@ def min_separation(positions: np.ndarray) -> np.ndarray:
     return d.min(-1).min(-2)
 
 
-def loss_rate(broadcast: np.ndarray, received: np.ndarray) -> np.ndarray:
-    """Fraction of broadcasts not received per follower link, ``(T,), (B, T, F) -> (B, F)``."""
-    n = max(int(broadcast.sum()), 1)
-    return 1.0 - received[:, broadcast].sum(1) / n
-
-
 def interval95(values: np.ndarray) -> tuple[float, float, float, int]:
     """(mean, low, high, n) over the finite values: Student-t 95 % confidence interval of the mean."""
     v = np.asarray(values, float)
