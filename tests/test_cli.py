@@ -144,3 +144,15 @@ def test_estimators_without_a_model_never_import_torch(pipeline):
     out = subprocess.run([sys.executable, "-c", code], cwd=pipeline, capture_output=True, text=True)
     assert out.stdout.strip().splitlines()[-1] == "0 False", out.stdout[-1000:] + out.stderr[-1000:]
     assert (pipeline / "notorch" / "summary.json").exists()
+
+
+def test_chunked_evaluation_gives_the_same_results(pipeline):
+    base = ["evaluate", "debug=tiny", "evaluate.episodes=5", "evaluate.save_timeseries=3",
+            "evaluate.estimators=[ideal,kf,gru_kf]", "channel.loss_rate=0.3"]
+    assert run_cli(*base, "hydra.run.dir=one", cwd=pipeline).returncode == 0
+    assert run_cli(*base, "evaluate.chunk_episodes=2", "hydra.run.dir=chunks", cwd=pipeline).returncode == 0
+    for name in ("metrics.parquet", "timeseries.parquet"):
+        a, b = (pd.read_parquet(pipeline / d / name) for d in ("one", "chunks"))
+        # equal up to the GRU's float32 arithmetic, whose rounding depends on the batch size (~1e-9 relative)
+        pd.testing.assert_frame_equal(a, b, check_exact=False, rtol=1e-6, atol=1e-10)
+    assert sorted(pd.read_parquet(pipeline / "chunks" / "timeseries.parquet")["episode"].unique()) == [0, 1, 2]

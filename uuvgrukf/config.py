@@ -206,6 +206,7 @@ class EvaluateConfig:
     episodes: int = 20
     estimators: list[str] = field(default_factory=lambda: list(ESTIMATORS))
     save_timeseries: int = 1  # episodes whose full records are written
+    chunk_episodes: int | None = None  # run episodes in chunks of this size to bound memory (null: all at once)
     progress: bool = True
 
 
@@ -410,4 +411,5 @@ def validate(cfg: Config) -> None:
         _require(e in ESTIMATORS, f"evaluate.estimators: unknown estimator {e!r} (choose from {', '.join(ESTIMATORS)})")
     _require(len(set(ev.estimators)) == len(ev.estimators), "evaluate.estimators: duplicate estimator names")
     _require(ev.save_timeseries >= 0, "evaluate.save_timeseries must be >= 0")
+    _require(ev.chunk_episodes is None or ev.chunk_episodes >= 1, "evaluate.chunk_episodes must be >= 1 or null")
     _require(cfg.threads is None or cfg.threads >= 1, f"threads must be >= 1 or null, got {cfg.threads}")

@@ -2,4 +2,5 @@
 episodes: 20
 estimators: [ideal, hold, kf, gru, gru_kf]
 save_timeseries: 1
+chunk_episodes: null   # e.g. 10 to bound memory (~11 MB per episode x estimator at 1500 s); same results
 progress: true

@@ -78,31 +78,40 @@ def load_predictor_for(cfg: Config):
     return replace(predictor, r_gru=np.maximum(predictor.r_gru_raw, floor))
 
 
-def simulate(cfg: Config, show_progress: bool = True, predictor=None) -> tuple[Record, list[str], int]:
-    """One batched rollout of every estimator on every episode: (record, estimator names, episodes)."""
+def simulate(
+    cfg: Config, show_progress: bool = True, predictor=None, episodes: range | None = None
+) -> tuple[Record, list[str], int]:
+    """One batched rollout of every estimator on ``episodes`` (default: all): (record, estimator names, count).
+
+    The loss masks and noise are drawn for all ``evaluate.episodes`` and then sliced, so a chunk of episodes
+    sees exactly what it would see in one big batch.
+    """
     names, E = list(cfg.evaluate.estimators), cfg.evaluate.episodes
+    episodes = range(E) if episodes is None else episodes
     if predictor is None and any(n in GRU_ESTIMATORS for n in names):
         predictor = load_predictor_for(cfg)
-    S = len(names)
-    params = build_params(cfg, paper_episodes(cfg, E).tile(S))
+    S, n = len(names), len(episodes)
+    params = build_params(cfg, paper_episodes(cfg, n).tile(S))
     eta0, eta_dot0 = initial_state(cfg, params)
     F = params.n_vehicles - 1
     broadcast, received, noise = draw_channel(cfg, E, F)
+    sl = slice(episodes.start, episodes.stop)
     inputs = RolloutInputs(
         broadcast=broadcast,
-        received=np.tile(received, (S, 1, 1)),
-        noise=None if noise is None else np.tile(noise, (S, 1, 1, 1)),
+        received=np.tile(received[sl], (S, 1, 1)),
+        noise=None if noise is None else np.tile(noise[sl], (S, 1, 1, 1)),
     )
-    estimator = build_estimator(cfg, names, E, predictor)
-    row_names = [f"episode {b % E} (estimator {names[b // E]})" for b in range(S * E)]
-    log.info("evaluate: %d episodes x %d estimators (%s), %d steps", E, S, ", ".join(names), params.n_steps)
+    estimator = build_estimator(cfg, names, n, predictor)
+    row_names = [f"episode {episodes[b % n]} (estimator {names[b // n]})" for b in range(S * n)]
+    log.info("evaluate: episodes %d-%d of %d x %d estimators (%s), %d steps", episodes.start, episodes.stop - 1,
+             E, S, ", ".join(names), params.n_steps)
     with progress("evaluate", params.n_steps, enabled=show_progress) as update:
         rec = rollout(params, estimator, eta0, eta_dot0, inputs, progress=update, row_names=row_names)
-    return rec, names, E
+    return rec, names, n
 
 
-def metrics_table(cfg: Config, rec: Record, names: list[str], E: int) -> pd.DataFrame:
-    """One row per episode x estimator x follower x quantity (DESIGN §9)."""
+def metrics_table(cfg: Config, rec: Record, names: list[str], E: int, first: int = 0) -> pd.DataFrame:
+    """One row per episode x estimator x follower x quantity (DESIGN §9); episodes numbered from ``first``."""
     m = cfg.metrics
     e = M.errors(rec.eta, rec.eta_dot, rec.eta_d, rec.eta_dot_d)[:, :, 1:]  # followers, (B, T, F, 10)
     e = np.moveaxis(e, 1, 2)  # (B, F, T, 10)
@@ -119,7 +128,7 @@ def metrics_table(cfg: Config, rec: Record, names: list[str], E: int) -> pd.Data
     B, F = sep.shape
     b_idx, f_idx, q_idx = np.meshgrid(np.arange(B), np.arange(F), np.arange(10), indexing="ij")
     cols = {
-        "episode": (b_idx % E).ravel().astype(np.int32),
+        "episode": (first + b_idx % E).ravel().astype(np.int32),
         "estimator": pd.Categorical(np.asarray(names)[(b_idx // E).ravel()], categories=names),
         "vehicle": (f_idx + 1).ravel().astype(np.int16),
         "quantity": pd.Categorical(np.asarray(M.QUANTITIES)[q_idx.ravel()], categories=list(M.QUANTITIES)),
@@ -130,8 +139,9 @@ def metrics_table(cfg: Config, rec: Record, names: list[str], E: int) -> pd.Data
     return pd.DataFrame(cols)
 
 
-def timeseries_table(rec: Record, names: list[str], E: int, n_save: int) -> pd.DataFrame:
-    """Long format, one row per (episode, estimator, vehicle, step) for the first ``n_save`` episodes."""
+def timeseries_table(rec: Record, names: list[str], E: int, n_save: int, first: int = 0) -> pd.DataFrame:
+    """Long format, one row per (episode, estimator, vehicle, step) for the first ``n_save`` episodes of the
+    record (numbered from ``first``)."""
     n_save = min(n_save, E)
     rows = np.array([s * E + e for s in range(len(names)) for e in range(n_save)], dtype=int)
     if rows.size == 0:
@@ -146,7 +156,7 @@ def timeseries_table(rec: Record, names: list[str], E: int, n_save: int) -> pd.D
     order = (0, 2, 1)  # (R, T, N) -> (R, N, T): rows grouped by episode, estimator, vehicle, then time
     R = rows.size
     cols = {
-        "episode": np.repeat((rows % E).astype(np.int32), N * T),
+        "episode": np.repeat((first + rows % E).astype(np.int32), N * T),
         "estimator": pd.Categorical(np.repeat(np.asarray(names)[rows // E], N * T), categories=names),
         "vehicle": np.tile(np.repeat(np.arange(N, dtype=np.int16), T), R),
         "t": np.tile(rec.t, R * N),
@@ -190,15 +200,33 @@ def summarise(table: pd.DataFrame, names: list[str]) -> dict:
 
 
 def run_evaluate(cfg: Config, out_dir: str | os.PathLike) -> dict:
-    """Simulate and write the four outputs of DESIGN §8 into ``out_dir`` (each written atomically)."""
+    """Simulate and write the four outputs of DESIGN §8 into ``out_dir`` (each written atomically).
+
+    ``evaluate.chunk_episodes`` bounds memory: episodes run in chunks of that size (all estimators of a chunk in
+    one rollout); the results equal one big batch (batch invariance, same masks), up to the GRU's float32
+    rounding, which depends on how many histories one call predicts (~1e-9 relative).
+    """
     start = time.perf_counter()
-    predictor = load_predictor_for(cfg) if any(n in GRU_ESTIMATORS for n in cfg.evaluate.estimators) else None
-    rec, names, E = simulate(cfg, show_progress=cfg.evaluate.progress, predictor=predictor)
-    table = metrics_table(cfg, rec, names, E)
-    series = timeseries_table(rec, names, E, cfg.evaluate.save_timeseries)
+    ev = cfg.evaluate
+    predictor = load_predictor_for(cfg) if any(n in GRU_ESTIMATORS for n in ev.estimators) else None
+    chunk = ev.chunk_episodes or ev.episodes
+    tables, series = [], []
+    for first in range(0, ev.episodes, chunk):
+        episodes = range(first, min(first + chunk, ev.episodes))
+        rec, names, n = simulate(cfg, show_progress=ev.progress, predictor=predictor, episodes=episodes)
+        tables.append(metrics_table(cfg, rec, names, n, first))
+        if first == 0 or first < ev.save_timeseries:
+            series.append(timeseries_table(rec, names, n, ev.save_timeseries - first, first))
+        del rec
+    table = pd.concat(tables, ignore_index=True)
+    table = table.sort_values(["estimator", "episode", "vehicle", "quantity"], kind="stable", ignore_index=True)
+    timeseries = series[0]
+    if len(series) > 1:  # chunks hold (estimator, episode) blocks: restore the one-batch order
+        timeseries = pd.concat(series, ignore_index=True).sort_values(
+            ["estimator", "episode", "vehicle", "t"], kind="stable", ignore_index=True)
     summary = {
         "schema_version": SCHEMA_VERSION, "kind": KIND, "version": __version__, "seed": cfg.seed,
-        "episodes": E, "estimators": names, "steps": int(rec.t.shape[0]), "dt": cfg.scenario.dt,
+        "episodes": ev.episodes, "estimators": names, "steps": cfg.scenario.n_steps, "dt": cfg.scenario.dt,
         "channel": to_dict(cfg.channel), "transition": cfg.kalman.transition.value,
         "features": cfg.predictor.features.value, "threads": applied_threads(), "wall_s": None,
         "r_gru": None if predictor is None else [float(v) for v in predictor.r_gru],
@@ -207,7 +235,7 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike) -> dict:
     summary["wall_s"] = time.perf_counter() - start
     out = Path(out_dir)
     _write_outputs(out, {
-        "timeseries.parquet": lambda p: series.to_parquet(p, index=False),
+        "timeseries.parquet": lambda p: timeseries.to_parquet(p, index=False),
         "metrics.parquet": lambda p: table.to_parquet(p, index=False),
         "config.yaml": lambda p: p.write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False)),
         "summary.json": lambda p: p.write_text(_json(summary)),
