@@ -41,8 +41,8 @@ def disturbance(p: CurrentParams, eta: np.ndarray, t: float) -> np.ndarray:
 
     J1 = R_z(psi) R_y(theta), so J1^T and J1 are applied as two planar rotations each (fewer array ops).
     """
-    scale = 1.0 + p.variation * math.sin(p.frequency * t)
-    vx, vy, vz = (scale * p.base[:, None, i] for i in range(3))  # V_c^n, (B, 1) each
+    vc = current_ned(p, t)
+    vx, vy, vz = (vc[:, None, i] for i in range(3))  # V_c^n, (B, 1) each
     th, ps = eta[..., 3], eta[..., 4]
     ct, st, cp, sp = np.cos(th), np.sin(th), np.cos(ps), np.sin(ps)
     a = cp * vx + sp * vy  # R_z^T: horizontal current in the heading frame

@@ -84,10 +84,3 @@ def ned_to_body(eta: np.ndarray, eta_dot: np.ndarray) -> np.ndarray:
         ],
         -1,
     )
-
-
-def angle_error(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """e = a - b on a 5-vector (or 10-vector [eta; eta_dot]) with theta, psi wrapped. Shapes ``(..., n)``."""
-    e = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
-    e[..., 3:5] = wrap_angle(e[..., 3:5])
-    return e
