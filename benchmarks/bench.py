@@ -17,7 +17,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from uuvgrukf.config import Config, KFBackend
+from uuvgrukf.config import Config, KFBackendKind
 from uuvgrukf.estimators.base import Ideal
 from uuvgrukf.estimators.kf_backends import make_backend
 from uuvgrukf.kernels.kalman import transition_matrix
@@ -83,7 +83,7 @@ def main() -> None:
           f"  (1500-s episode at B=1: {s1 * 1500 / args.duration:.1f} s)")
 
     rows, steps = 4, 400
-    tb, tf = kf_seconds(KFBackend.batched.value, rows, steps), kf_seconds(KFBackend.filterpy.value, rows, steps)
+    tb, tf = kf_seconds(KFBackendKind.batched.value, rows, steps), kf_seconds(KFBackendKind.filterpy.value, rows, steps)
     print(f"  KF {rows}x2 filters, {steps} steps: batched {tb:.3f} s, filterpy {tf:.3f} s, ratio {tf / tb:.1f}x")
 
     from uuvgrukf.config import PathsConfig, TrainConfig

@@ -5,8 +5,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from uuvgrukf.analysis import metrics as M  # noqa: N812
 from uuvgrukf.config import Config, EvaluateConfig
-from uuvgrukf.stages import metrics as M  # noqa: N812
 from uuvgrukf.stages.evaluate import metrics_table, simulate
 
 pytestmark = pytest.mark.slow

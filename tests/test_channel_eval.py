@@ -32,7 +32,7 @@ def config(duration: float = 1500.0, names=("ideal",), episodes: int = 1, seed: 
 
 
 class LastSamplePredictor:
-    """Test-only Predictor: the last sample of the history (a zero-order hold at the GRU's place)."""
+    """Test-only LeaderPredictor: the last sample of the history (a zero-order hold at the GRU's place)."""
 
     history_length = 3
     r_gru = np.repeat(KalmanConfig().r_gru_floor, [3, 2, 3, 2])

@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 from conftest import assert_user_error, run_cli
 
-from uuvgrukf.stages.metrics import FOLLOWER_METRICS, METRICS
+from uuvgrukf.analysis.metrics import FOLLOWER_METRICS, METRICS
 
 
 @pytest.fixture(scope="module")

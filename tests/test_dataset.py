@@ -9,8 +9,8 @@ import yaml
 from conftest import short_config
 
 from uuvgrukf.config import GenerateConfig, PathsConfig
+from uuvgrukf.dataset import COLUMNS, SCHEMA_VERSION, read_dataset
 from uuvgrukf.errors import UserError
-from uuvgrukf.stages.dataset import COLUMNS, SCHEMA_VERSION, read_dataset
 from uuvgrukf.stages.generate import assign_splits, draw_episodes, run_generate
 
 

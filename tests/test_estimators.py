@@ -1,6 +1,6 @@
 """The five leader-state estimators on the lossy link (DESIGN §4, §5; MATH §4.3-§5, §7).
 
-The GRU estimators are driven by test-only predictors (the ``Predictor`` protocol), never a trained GRU:
+The GRU estimators are driven by test-only predictors (the ``LeaderPredictor`` protocol), never a trained GRU:
 one that returns the true leader state at the next broadcast (optionally biased), one that extrapolates.
 The leader's motion does not depend on the estimator, so an ideal rollout gives the truth they look up.
 """
@@ -13,13 +13,14 @@ import numpy as np
 import pytest
 from conftest import short_config
 
+from uuvgrukf.analysis.metrics import errors
 from uuvgrukf.config import (
     ChannelConfig,
     ChannelKind,
     Config,
     EvaluateConfig,
     KalmanConfig,
-    KFBackend,
+    KFBackendKind,
     validate,
 )
 from uuvgrukf.estimators.base import StepInputs
@@ -28,7 +29,6 @@ from uuvgrukf.estimators.strategies import KalmanFamily
 from uuvgrukf.kernels import kalman
 from uuvgrukf.sim.rollout import Record
 from uuvgrukf.stages import evaluate
-from uuvgrukf.stages.metrics import errors
 
 DURATION = 200.0  # s: 51 broadcasts (t = 0, 4, ..., 200), 100 s of metrics after t0 = 100 s
 R_GRU = np.repeat(KalmanConfig().r_gru_floor, [3, 2, 3, 2])  # the floored R_gru of MATH §7
@@ -372,7 +372,7 @@ def test_gru_modes_need_a_predictor():
 def test_filterpy_backend_matches_batched_through_the_estimator():
     names = ("kf", "gru", "gru_kf")
     cfg = config(60.0, names=names, episodes=2, loss_rate=0.3)
-    fp_cfg = replace(cfg, kalman=replace(cfg.kalman, backend=KFBackend.filterpy))
+    fp_cfg = replace(cfg, kalman=replace(cfg.kalman, backend=KFBackendKind.filterpy))
     p_batched, p_filterpy = ExtrapolatingPredictor(), ExtrapolatingPredictor()
     batched, filterpy = simulate(cfg, p_batched), simulate(fp_cfg, p_filterpy)
     assert batched.lost_ready(3).any() and len(p_batched.calls) == len(p_filterpy.calls) > 0

@@ -11,12 +11,12 @@ from uuvgrukf.predictor.features import (
     Normaliser,
     decode,
     encode,
-    expand_groups,
     history_length,
     make_windows,
     resample,
     target,
 )
+from uuvgrukf.state import expand_groups
 
 KINDS = list(Features)
 

@@ -15,8 +15,8 @@ import pytest
 from conftest import assert_user_error, run_cli
 from matplotlib.image import imread
 
+from uuvgrukf.analysis import metrics as mf
 from uuvgrukf.errors import UserError
-from uuvgrukf.stages import metrics as mf
 from uuvgrukf.stages.report import CLAIMS, run_report
 
 RUN_FIGURES = {

@@ -14,12 +14,13 @@ import pytest
 import torch
 
 from uuvgrukf.config import Config, Features, PathsConfig
+from uuvgrukf.dataset import NU, STATE, read_dataset, write_dataset
 from uuvgrukf.errors import UserError
 from uuvgrukf.kernels.kinematics import ned_to_body, wrap_angle
+from uuvgrukf.predictor.checkpoint import card_path, load_predictor
 from uuvgrukf.predictor.features import make_windows, resample
 from uuvgrukf.predictor.training import predict_next
-from uuvgrukf.stages.dataset import NU, STATE, read_dataset, write_dataset
-from uuvgrukf.stages.train import card_path, load_predictor, run_train
+from uuvgrukf.stages.train import run_train
 
 SPLITS = ["train", "train", "train", "val", "val", "test"]
 DT = 0.5  # record step [s]; the predictor samples every 4 s
@@ -40,7 +41,7 @@ def helix_frame(episode: int, split: str, duration: float, rho: float, r: float,
         -1,
     )
     nu = ned_to_body(X[:, :5], X[:, 5:])
-    frame = pd.DataFrame(np.concatenate([X, nu], 1), columns=STATE + NU)
+    frame = pd.DataFrame(np.concatenate([X, nu], 1), columns=[*STATE, *NU])
     frame.insert(0, "t", t)
     frame.insert(0, "split", split)
     frame.insert(0, "episode", np.int32(episode))

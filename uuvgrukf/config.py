@@ -39,7 +39,7 @@ class Transition(enum.Enum):
     cv = "cv"
 
 
-class KFBackend(enum.Enum):
+class KFBackendKind(enum.Enum):
     batched = "batched"
     filterpy = "filterpy"
 
@@ -143,7 +143,7 @@ class ChannelConfig:
 @dataclass(frozen=True)
 class KalmanConfig:
     transition: Transition = Transition.kinematic
-    backend: KFBackend = KFBackend.batched
+    backend: KFBackendKind = KFBackendKind.batched
     p0: float = 0.01  # P0 = p0 I10, MATH §7
     # process noise per control period, Q diag (position, angle, speed, rate), MATH §7 (Variant B)
     q: list[float] = field(default_factory=lambda: [1e-4, 1e-7, 1e-6, 1e-8])

@@ -13,7 +13,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from uuvgrukf.kernels import kalman
-from uuvgrukf.kernels.kinematics import ANGLES, wrap_angle
+from uuvgrukf.kernels.kinematics import wrap_angle
+from uuvgrukf.state import ANGLES
 
 BACKENDS = ("batched", "filterpy")
 

@@ -7,9 +7,9 @@ import numpy as np
 from uuvgrukf.config import Config, Transition
 from uuvgrukf.estimators.base import Estimator, Ideal, Stacked
 from uuvgrukf.estimators.kf_backends import make_backend
-from uuvgrukf.estimators.strategies import MODES, Hold, KalmanFamily, Predictor
+from uuvgrukf.estimators.strategies import MODES, Hold, KalmanFamily, LeaderPredictor
 from uuvgrukf.kernels.kalman import transition_matrix
-from uuvgrukf.predictor.features import expand_groups
+from uuvgrukf.state import expand_groups
 
 
 def r_true(cfg: Config) -> np.ndarray:
@@ -19,7 +19,7 @@ def r_true(cfg: Config) -> np.ndarray:
     return np.diag(expand_groups(cfg.kalman.r_true))
 
 
-def build_estimator(cfg: Config, names: list[str], episodes: int, predictor: Predictor | None) -> Estimator:
+def build_estimator(cfg: Config, names: list[str], episodes: int, predictor: LeaderPredictor | None) -> Estimator:
     """A :class:`Stacked` estimator whose block for ``names[i]`` serves rows ``i * episodes ... + episodes``."""
     rows = {n: np.arange(i * episodes, (i + 1) * episodes) for i, n in enumerate(names)}
     blocks: list[tuple[Estimator, np.ndarray]] = []

@@ -29,8 +29,8 @@ from uuvgrukf.kernels.kalman import nu_from_state
 MODES = ("kf", "gru", "gru_kf")
 
 
-class Predictor(Protocol):
-    """What the GRU estimators need from a trained model (``uuvgrukf.stages.train.load_predictor``)."""
+class LeaderPredictor(Protocol):
+    """What the GRU estimators need from a trained model (``uuvgrukf.predictor.checkpoint.load_predictor``)."""
 
     history_length: int
     r_gru: np.ndarray  # (10,) floored per-feature variances
@@ -72,7 +72,7 @@ class KalmanFamily:
         backend: KFBackend,
         P0: np.ndarray,
         R_true: np.ndarray,
-        predictor: Predictor | None = None,
+        predictor: LeaderPredictor | None = None,
     ) -> None:
         unknown = sorted(set(modes) - set(MODES))
         if unknown:

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from uuvgrukf.kernels.kinematics import ANGLES, body_to_ned, ned_to_body, wrap_angle
+from uuvgrukf.kernels.kinematics import body_to_ned, ned_to_body, wrap_angle
+from uuvgrukf.state import ANGLES
 
 DIM_X = 10
 TRANSITIONS = ("kinematic", "cv")

@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import numpy as np
 
-ANGLES = (3, 4)  # indices of theta, psi in eta
-
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
     """Smallest signed angle, in [-pi, pi)."""

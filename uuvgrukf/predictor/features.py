@@ -21,18 +21,11 @@ import numpy as np
 
 from uuvgrukf.config import Features
 from uuvgrukf.kernels.kinematics import rot_z, wrap_angle
+from uuvgrukf.state import N_STATE
 
-N_STATE = 10
-POSITIONS, ANGLES, SPEEDS, RATES = slice(0, 3), slice(3, 5), slice(5, 8), slice(8, 10)
 # z-score std floors per index (MATH §6): 0.01 m, 1e-3 rad, 1e-3 m/s, 1e-4 rad/s
 INCREMENT_STD_FLOOR = np.array([1e-2] * 3 + [1e-3] * 2 + [1e-3] * 3 + [1e-4] * 2)
 ABSOLUTE_STD_FLOOR = np.full(N_STATE, 1e-8)
-
-
-def expand_groups(values: list[float] | np.ndarray) -> np.ndarray:
-    """(position, angle, speed, rate) values -> one per state index, shape ``(10,)``."""
-    p, a, s, r = (float(v) for v in values)
-    return np.array([p, p, p, a, a, s, s, s, r, r])
 
 
 def history_length(features: Features, window: int) -> int:

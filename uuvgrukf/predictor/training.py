@@ -18,8 +18,9 @@ import torch
 from uuvgrukf.config import Features, PredictorConfig, TrainConfig
 from uuvgrukf.errors import UserError
 from uuvgrukf.kernels.kinematics import wrap_angle
-from uuvgrukf.predictor.features import N_STATE, Normaliser, decode, encode, history_length
+from uuvgrukf.predictor.features import Normaliser, decode, encode, history_length
 from uuvgrukf.predictor.model import GRUPredictor
+from uuvgrukf.state import N_STATE
 from uuvgrukf.streams import Streams
 
 log = logging.getLogger(__name__)
@@ -209,7 +210,7 @@ def predict_next(
 
 
 @dataclass(frozen=True)
-class Predictor:
+class TrainedGRU:
     """A trained GRU ready for the online estimator: ``predict(histories (M, L, 10)) -> (M, 10)``."""
 
     model: GRUPredictor

@@ -18,24 +18,21 @@ import pandas as pd
 import yaml
 
 from uuvgrukf import __version__
+from uuvgrukf.analysis import metrics as M
 from uuvgrukf.config import GRU_ESTIMATORS, ChannelKind, Config, to_dict
 from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.registry import build_estimator
 from uuvgrukf.kernels import channel
-from uuvgrukf.predictor.features import expand_groups
 from uuvgrukf.progress import progress
 from uuvgrukf.runtime import applied_threads
+from uuvgrukf.schema import OUTPUTS, RUN_KIND, RUN_SCHEMA_VERSION
 from uuvgrukf.sim.params import build_params, initial_state, paper_episodes
 from uuvgrukf.sim.rollout import Record, RolloutInputs, rollout
-from uuvgrukf.stages import metrics as M
-from uuvgrukf.stages.dataset import STATE
+from uuvgrukf.state import STATE, expand_groups
 from uuvgrukf.streams import Streams
 
 log = logging.getLogger("uuvgrukf")
 
-SCHEMA_VERSION = 1
-KIND = "uuvgrukf-evaluate"
-OUTPUTS = ("timeseries.parquet", "metrics.parquet", "config.yaml", "summary.json")  # summary.json last
 
 
 def draw_channel(cfg: Config, n_episodes: int, n_followers: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -64,7 +61,7 @@ def draw_channel(cfg: Config, n_episodes: int, n_followers: int) -> tuple[np.nda
 
 def load_predictor_for(cfg: Config):
     """The trained GRU (torch imported here, only when a GRU estimator is requested)."""
-    from uuvgrukf.stages.train import load_predictor
+    from uuvgrukf.predictor.checkpoint import load_predictor
 
     if abs(cfg.predictor.sample_period_s - cfg.channel.broadcast_period_s) > 1e-9:
         raise UserError(
@@ -225,7 +222,7 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike) -> dict:
         timeseries = pd.concat(series, ignore_index=True).sort_values(
             ["estimator", "episode", "vehicle", "t"], kind="stable", ignore_index=True)
     summary = {
-        "schema_version": SCHEMA_VERSION, "kind": KIND, "version": __version__, "seed": cfg.seed,
+        "schema_version": RUN_SCHEMA_VERSION, "kind": RUN_KIND, "version": __version__, "seed": cfg.seed,
         "episodes": ev.episodes, "estimators": names, "steps": cfg.scenario.n_steps, "dt": cfg.scenario.dt,
         "channel": to_dict(cfg.channel), "transition": cfg.kalman.transition.value,
         "features": cfg.predictor.features.value, "threads": applied_threads(), "wall_s": None,

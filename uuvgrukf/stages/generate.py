@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from uuvgrukf import dataset
 from uuvgrukf.config import Config, to_dict
 from uuvgrukf.estimators.base import Ideal
 from uuvgrukf.io import ensure_writable
@@ -23,7 +24,7 @@ from uuvgrukf.kernels.kinematics import ned_to_body
 from uuvgrukf.progress import progress
 from uuvgrukf.sim.params import EPISODE_FIELDS, Episodes, build_params, initial_state, paper_episodes
 from uuvgrukf.sim.rollout import RolloutInputs, rollout
-from uuvgrukf.stages import dataset
+from uuvgrukf.state import ETA, ETA_DOT, NU
 from uuvgrukf.streams import Streams
 
 log = logging.getLogger("uuvgrukf")
@@ -91,10 +92,10 @@ def run_generate(cfg: Config) -> dict:
         "split": np.repeat(np.array(splits, dtype=object), T),
         "t": np.tile(rec.t, B),
     }
-    for j, name in enumerate(dataset.ETA):
+    for j, name in enumerate(ETA):
         cols[name] = eta[..., j].ravel()
-        cols[dataset.ETA_DOT[j]] = eta_dot[..., j].ravel()
-    for j, name in enumerate(dataset.NU):
+        cols[ETA_DOT[j]] = eta_dot[..., j].ravel()
+    for j, name in enumerate(NU):
         cols[name] = nu[..., j].ravel()
     frame = pd.DataFrame(cols)
     table = pd.DataFrame({"episode": np.arange(B, dtype=np.int32), "split": splits, **episodes.as_columns()})

@@ -29,22 +29,18 @@ import pandas as pd
 import yaml
 
 from uuvgrukf import __version__
+from uuvgrukf.analysis import metrics as M
 from uuvgrukf.config import ESTIMATORS, GRU_ESTIMATORS
 from uuvgrukf.errors import UserError
 from uuvgrukf.io import write_atomic, write_text_atomic
 from uuvgrukf.kernels.kinematics import wrap_angle
+from uuvgrukf.schema import METRIC_COLUMNS, RUN_KIND, RUN_SCHEMA_VERSION, TIMESERIES_COLUMNS
 from uuvgrukf.stages import figures
-from uuvgrukf.stages import metrics as M
-from uuvgrukf.stages.evaluate import KIND, SCHEMA_VERSION
+from uuvgrukf.state import GROUP_OF, STATE
 
 log = logging.getLogger("uuvgrukf")
 
 POSITION = ("x", "y", "z")
-METRIC_COLUMNS = ("episode", "estimator", "vehicle", "quantity", *M.METRICS, *M.FOLLOWER_METRICS)
-TIMESERIES_COLUMNS = (
-    "episode", "estimator", "vehicle", "t", *M.QUANTITIES, *(f"e_{q}" for q in M.QUANTITIES),
-    *(f"hat_{q}" for q in M.QUANTITIES), "broadcast", "received",
-)
 REL_TOL = 0.30  # a measured time or size "agrees" with the paper's value within +-30 % (MATH §10 loose tests)
 DEFAULT_SWEEP_KEY = "channel.loss_rate"
 PAPER_TRAIN = {"epochs": 5, "clip": 1.0, "lr": 1e-3, "lr_gamma": 0.1, "lr_step": 2, "batch_size": 16}  # row 19
@@ -107,13 +103,13 @@ def _read_summary(path: Path) -> dict:
         data = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
         raise UserError(f"{path}: not a readable JSON file: {exc}") from None
-    if not isinstance(data, dict) or data.get("kind") != KIND:
+    if not isinstance(data, dict) or data.get("kind") != RUN_KIND:
         kind = data.get("kind") if isinstance(data, dict) else None
-        raise UserError(f"{path}: not a uuvgrukf evaluate summary (kind {kind!r}, expected {KIND!r})")
-    if data.get("schema_version") != SCHEMA_VERSION:
+        raise UserError(f"{path}: not a uuvgrukf evaluate summary (kind {kind!r}, expected {RUN_KIND!r})")
+    if data.get("schema_version") != RUN_SCHEMA_VERSION:
         raise UserError(
             f"{path}: summary schema version {data.get('schema_version')!r} is not supported by uuvgrukf "
-            f"{__version__} (expected {SCHEMA_VERSION}); re-run `uuvgrukf evaluate` with this version"
+            f"{__version__} (expected {RUN_SCHEMA_VERSION}); re-run `uuvgrukf evaluate` with this version"
         )
     return data
 
@@ -393,7 +389,7 @@ class ClaimResult:
 
 
 def _band(cfg_metrics: dict, estimator: str, quantity: str) -> str:
-    kind = M.KIND[M.QUANTITIES.index(quantity)]
+    kind = GROUP_OF[STATE.index(quantity)]
     if kind == "position":
         key = "band_position" if estimator == "ideal" else "band_position_loss"
         return f"{cfg_metrics.get(key)} m"

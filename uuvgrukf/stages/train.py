@@ -3,42 +3,26 @@
 from __future__ import annotations
 
 import logging
-import math
 import time
-from pathlib import Path
 
 import numpy as np
-import torch
 
 from uuvgrukf import __version__, config
-from uuvgrukf.config import Config, Features, PredictorConfig
+from uuvgrukf.config import Config
+from uuvgrukf.dataset import SCHEMA_VERSION, LeaderDataset, read_dataset
 from uuvgrukf.errors import UserError
-from uuvgrukf.io import atomic_path, ensure_writable, write_json_atomic
-from uuvgrukf.predictor.features import (
-    N_STATE,
-    Normaliser,
-    expand_groups,
-    history_length,
-    make_windows,
-    resample,
-)
-from uuvgrukf.predictor.model import GRUPredictor
-from uuvgrukf.predictor.training import Predictor, fit, validation_report
-from uuvgrukf.stages.dataset import SCHEMA_VERSION, LeaderDataset, read_dataset
+from uuvgrukf.io import ensure_writable, write_json_atomic
+from uuvgrukf.predictor.checkpoint import card_path, save_checkpoint
+from uuvgrukf.predictor.features import history_length, make_windows, resample
+from uuvgrukf.predictor.training import fit, validation_report
+from uuvgrukf.state import expand_groups
 
 log = logging.getLogger(__name__)
 
-CHECKPOINT_KIND = "uuvgrukf-gru"
-CHECKPOINT_VERSION = 1
 IN_SAMPLE_NOTE = (
     "train.single_trajectory: trained on the first train.train_fraction of episode 0's windows and validated "
     "on the rest; an evaluate run on the paper scenario is therefore partly in-sample, as in the paper"
 )
-
-
-def card_path(model_path: str | Path) -> Path:
-    """The model card JSON beside a checkpoint (same stem)."""
-    return Path(model_path).with_suffix(".json")
 
 
 def _resampled(ds: LeaderDataset, episodes: list[int], period_s: float) -> list[np.ndarray]:
@@ -112,8 +96,6 @@ def run_train(cfg: Config) -> dict:
         "path": str(cfg.paths.dataset), "content_hash": ds.content_hash, "schema_version": SCHEMA_VERSION,
     }
     checkpoint = {
-        "kind": CHECKPOINT_KIND,
-        "format_version": CHECKPOINT_VERSION,
         "state_dict": model.state_dict(),
         "predictor": config.to_dict(p),
         "normaliser": normaliser.to_dict(),
@@ -148,8 +130,7 @@ def run_train(cfg: Config) -> dict:
         "in_sample_note": IN_SAMPLE_NOTE if tr.single_trajectory else None,
         "wall_time_s": time.perf_counter() - start,
     }
-    with atomic_path(cfg.paths.model) as tmp:
-        torch.save(checkpoint, tmp)
+    save_checkpoint(cfg.paths.model, checkpoint)
     write_json_atomic(card_path(cfg.paths.model), card)
     g, ratios = report.errors["gru"], report.ratios()
     log.info(
@@ -157,53 +138,3 @@ def run_train(cfg: Config) -> dict:
         g["position_mean_m"], ratios["gru/hold"]["position_mean_m"], ratios["gru/cv"]["position_mean_m"],
     )
     return card
-
-
-def _show(v: object) -> object:
-    return v.value if isinstance(v, Features) else v
-
-
-def load_predictor(path: str | Path, predictor_cfg: PredictorConfig) -> Predictor:
-    """Load a checkpoint written by :func:`run_train` and check it against the config that asks for it."""
-    path = Path(path)
-    if not path.exists():
-        raise UserError(f"no checkpoint at {path}; run `uuvgrukf train` first")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many types for a truncated or foreign file
-        raise UserError(f"{path}: not a readable checkpoint (truncated or corrupt?): {exc}") from None
-    if not isinstance(ckpt, dict) or ckpt.get("kind") != CHECKPOINT_KIND:
-        raise UserError(f"{path}: not a uuvgrukf GRU checkpoint")
-    if ckpt.get("format_version") != CHECKPOINT_VERSION:
-        raise UserError(
-            f"{path}: checkpoint format {ckpt.get('format_version')} is not supported (expected "
-            f"{CHECKPOINT_VERSION}); retrain with `uuvgrukf train`"
-        )
-    try:
-        d = ckpt["predictor"]
-        saved = PredictorConfig(
-            features=Features(d["features"]), hidden=int(d["hidden"]), layers=int(d["layers"]),
-            window=int(d["window"]), sample_period_s=float(d["sample_period_s"]),
-        )
-    except (KeyError, TypeError, ValueError) as exc:
-        raise UserError(f"{path}: checkpoint has an invalid predictor config: {exc!r}") from None
-    for key in ("features", "window", "hidden", "layers", "sample_period_s"):
-        have, want = getattr(saved, key), getattr(predictor_cfg, key)
-        same = math.isclose(have, want) if isinstance(have, float) else have == want
-        if not same:
-            have, want = _show(have), _show(want)
-            raise UserError(
-                f"checkpoint {path} was trained with predictor.{key}={have} but the config asks for "
-                f"predictor.{key}={want}; retrain with `uuvgrukf train` or set predictor.{key}={have}"
-            )
-    model = GRUPredictor(N_STATE, saved.hidden, saved.layers, N_STATE)
-    try:
-        model.load_state_dict(ckpt["state_dict"])
-        normaliser = Normaliser.from_dict(ckpt["normaliser"])
-        r_gru, r_gru_raw = (np.asarray(ckpt[k], dtype=float) for k in ("r_gru", "r_gru_raw"))
-    except (KeyError, RuntimeError, TypeError, ValueError) as exc:
-        raise UserError(f"{path}: checkpoint is incomplete or inconsistent: {exc}") from None
-    if r_gru.shape != (10,):
-        raise UserError(f"{path}: checkpoint R_gru has shape {r_gru.shape}, expected (10,)")
-    model.eval()
-    return Predictor(model, normaliser, saved.features, saved.window, saved.sample_period_s, r_gru, r_gru_raw)

@@ -14,19 +14,11 @@ import pyarrow.parquet as pq
 from uuvgrukf import __version__
 from uuvgrukf.errors import UserError
 from uuvgrukf.io import atomic_path, decode_meta, encode_meta
+from uuvgrukf.state import NU, STATE, UNITS
 
 SCHEMA_VERSION = 1
-KIND = "leader-dataset"
-ETA = ["x", "y", "z", "theta", "psi"]
-ETA_DOT = [f"{c}_dot" for c in ETA]
-NU = ["u", "v", "w", "q", "r"]
-STATE = ETA + ETA_DOT  # X = [eta; eta_dot]
+DATASET_KIND = "leader-dataset"
 COLUMNS = ["episode", "split", "t", *STATE, *NU]
-UNITS = {
-    "t": "s", "x": "m", "y": "m", "z": "m (down)", "theta": "rad", "psi": "rad (unwrapped)",
-    "x_dot": "m/s", "y_dot": "m/s", "z_dot": "m/s", "theta_dot": "rad/s", "psi_dot": "rad/s",
-    "u": "m/s", "v": "m/s", "w": "m/s", "q": "rad/s", "r": "rad/s",
-}
 SPLITS = ("train", "val", "test")
 
 
@@ -62,7 +54,7 @@ class LeaderDataset:
     def states(self, episode: int) -> tuple[np.ndarray, np.ndarray]:
         """Time ``(T,)`` and state X = [eta; eta_dot] ``(T, 10)`` of one episode."""
         rows = self.frame[self.frame["episode"] == episode]
-        return rows["t"].to_numpy(float), rows[STATE].to_numpy(float)
+        return rows["t"].to_numpy(float), rows[list(STATE)].to_numpy(float)
 
 
 def content_hash(frame: pd.DataFrame) -> str:
@@ -85,7 +77,7 @@ def write_dataset(path: str | Path, frame: pd.DataFrame, episodes: pd.DataFrame,
     meta = encode_meta(
         {
             "schema_version": SCHEMA_VERSION,
-            "kind": KIND,
+            "kind": DATASET_KIND,
             "version": __version__,
             "units": UNITS,
             "config": config_yaml,
@@ -108,8 +100,8 @@ def read_dataset(path: str | Path) -> LeaderDataset:
     except (pa.ArrowException, OSError) as exc:
         raise UserError(f"{path}: not a readable Parquet file (truncated or corrupt?): {exc}") from None
     meta = decode_meta(table.schema.metadata)
-    if meta.get("kind") != KIND:
-        raise UserError(f"{path}: not a uuvgrukf leader dataset (no '{KIND}' metadata)")
+    if meta.get("kind") != DATASET_KIND:
+        raise UserError(f"{path}: not a uuvgrukf leader dataset (no '{DATASET_KIND}' metadata)")
     if meta.get("schema_version") != SCHEMA_VERSION:
         raise UserError(
             f"{path}: dataset schema version {meta.get('schema_version')} is not supported "

@@ -11,9 +11,9 @@ import math
 import numpy as np
 
 from uuvgrukf.kernels.kinematics import wrap_angle
+from uuvgrukf.state import ANGLES, STATE, expand_groups
 
-QUANTITIES = ("x", "y", "z", "theta", "psi", "x_dot", "y_dot", "z_dot", "theta_dot", "psi_dot")
-KIND = ("position",) * 3 + ("angle",) * 2 + ("speed",) * 3 + ("rate",) * 2
+QUANTITIES = STATE
 METRICS = ("settle_time_s", "max_abs_after", "rmse", "jitter_max", "jitter_rms")
 FOLLOWER_METRICS = ("min_separation_m", "realised_loss_rate")
 
@@ -21,7 +21,7 @@ FOLLOWER_METRICS = ("min_separation_m", "realised_loss_rate")
 def errors(eta: np.ndarray, eta_dot: np.ndarray, eta_d: np.ndarray, eta_dot_d: np.ndarray) -> np.ndarray:
     """e = [eta - eta_d (angles wrapped); eta_dot - eta_dot_d], ``(..., 10)``."""
     e = np.concatenate([eta - eta_d, eta_dot - eta_dot_d], -1)
-    e[..., 3:5] = wrap_angle(e[..., 3:5])
+    e[..., ANGLES] = wrap_angle(e[..., ANGLES])
     return e
 
 
@@ -56,8 +56,7 @@ def jitter(e: np.ndarray, t: np.ndarray, t0: float) -> tuple[np.ndarray, np.ndar
 
 
 def bands(position: float, angle: float, speed: float, rate: float) -> np.ndarray:
-    per_kind = {"position": position, "angle": angle, "speed": speed, "rate": rate}
-    return np.array([per_kind[k] for k in KIND])
+    return expand_groups([position, angle, speed, rate])
 
 
 def follower_metrics(e: np.ndarray, t: np.ndarray, band: np.ndarray, t0: float) -> dict[str, np.ndarray]:

@@ -1,0 +1,1 @@
+"""Analysis of recorded rollouts: metrics per follower and statistics over episodes (pure numpy/pandas)."""

@@ -1,0 +1,17 @@
+"""What ``evaluate`` writes (DESIGN §8): file names, the summary's kind and version, the tables' columns.
+
+Its own module so that readers of evaluate output (``report``, ``api.load_run``) need not import the simulator.
+"""
+
+from __future__ import annotations
+
+from uuvgrukf.analysis.metrics import FOLLOWER_METRICS, METRICS, QUANTITIES
+
+RUN_SCHEMA_VERSION = 1
+RUN_KIND = "uuvgrukf-evaluate"
+OUTPUTS = ("timeseries.parquet", "metrics.parquet", "config.yaml", "summary.json")  # summary.json last
+METRIC_COLUMNS = ("episode", "estimator", "vehicle", "quantity", *METRICS, *FOLLOWER_METRICS)
+TIMESERIES_COLUMNS = (
+    "episode", "estimator", "vehicle", "t", *QUANTITIES, *(f"e_{q}" for q in QUANTITIES),
+    *(f"hat_{q}" for q in QUANTITIES), "broadcast", "received",
+)
