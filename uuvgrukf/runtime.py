@@ -3,9 +3,23 @@
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass, field
 
 _limits = None  # keep the threadpoolctl limiter alive for the life of the process
-_applied: int | None = None
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """How a stage was invoked, recorded in its outputs (``summary.json``) instead of guessed afterwards.
+
+    ``overrides``: the run's command-line overrides (Hydra task overrides); ``sweep``: for a multirun job,
+    ``{"keys": [swept keys], "values": {key: this job's value}}``, else None; ``threads``: the thread count
+    the stage applied.
+    """
+
+    threads: int | None = None
+    overrides: list[str] = field(default_factory=list)
+    sweep: dict | None = None
 
 
 def resolve_threads(threads: int | None, parallel_job: bool) -> int:
@@ -20,18 +34,12 @@ def apply_threads(n: int, torch: bool = False) -> None:
 
     torch is imported only when asked for, so stages without a GRU never load it.
     """
-    global _limits, _applied
+    global _limits
     from threadpoolctl import threadpool_limits
 
-    _applied = n
     _limits = threadpool_limits(limits=n)
     os.environ["OMP_NUM_THREADS"] = str(n)
     if torch:
         import torch as _torch
 
         _torch.set_num_threads(n)
-
-
-def applied_threads() -> int | None:
-    """The thread count the current stage applied (None outside a stage)."""
-    return _applied

@@ -33,7 +33,7 @@ class StageFailed(BaseException):
     """A single run failed on bad input: the CLI prints ``error: <message>`` and exits with status 2."""
 
 
-def _runner(stage: str):
+def _runner(stage: str, info: runtime.RunInfo):
     if stage == "generate":
         from uuvgrukf.stages.generate import run_generate
 
@@ -44,7 +44,7 @@ def _runner(stage: str):
         return lambda cfg, out: run_train(cfg)
     from uuvgrukf.stages.evaluate import run_evaluate
 
-    return run_evaluate
+    return lambda cfg, out: run_evaluate(cfg, out, info)
 
 
 def _is_parallel_launcher(hc) -> bool:
@@ -60,7 +60,8 @@ def _task(stage: str, dcfg: DictConfig) -> dict | None:
         cfg = config.load(OmegaConf.to_container(dcfg, resolve=True))
         threads = runtime.resolve_threads(cfg.threads, multirun and _is_parallel_launcher(hc))
         runtime.apply_threads(threads, torch=stage == "train")
-        return _runner(stage)(cfg, out_dir)
+        info = runtime.RunInfo(threads=threads, overrides=[str(o) for o in hc.overrides.task])
+        return _runner(stage, info)(cfg, out_dir)
     except UserError as exc:
         message = str(exc)
         if not multirun:

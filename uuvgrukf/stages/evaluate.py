@@ -24,7 +24,7 @@ from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.registry import build_estimator
 from uuvgrukf.kernels import channel
 from uuvgrukf.progress import progress
-from uuvgrukf.runtime import applied_threads
+from uuvgrukf.runtime import RunInfo
 from uuvgrukf.schema import OUTPUTS, RUN_KIND, RUN_SCHEMA_VERSION
 from uuvgrukf.sim.params import build_params, initial_state, paper_episodes
 from uuvgrukf.sim.rollout import Record, RolloutInputs, rollout
@@ -196,7 +196,7 @@ def summarise(table: pd.DataFrame, names: list[str]) -> dict:
     return out
 
 
-def run_evaluate(cfg: Config, out_dir: str | os.PathLike) -> dict:
+def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None = None) -> dict:
     """Simulate and write the four outputs of DESIGN §8 into ``out_dir`` (each written atomically).
 
     ``evaluate.chunk_episodes`` bounds memory: episodes run in chunks of that size (all estimators of a chunk in
@@ -204,6 +204,7 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike) -> dict:
     rounding, which depends on how many histories one call predicts (~1e-9 relative).
     """
     start = time.perf_counter()
+    info = info or RunInfo()
     ev = cfg.evaluate
     predictor = load_predictor_for(cfg) if any(n in GRU_ESTIMATORS for n in ev.estimators) else None
     chunk = ev.chunk_episodes or ev.episodes
@@ -225,7 +226,8 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike) -> dict:
         "schema_version": RUN_SCHEMA_VERSION, "kind": RUN_KIND, "version": __version__, "seed": cfg.seed,
         "episodes": ev.episodes, "estimators": names, "steps": cfg.scenario.n_steps, "dt": cfg.scenario.dt,
         "channel": to_dict(cfg.channel), "transition": cfg.kalman.transition.value,
-        "features": cfg.predictor.features.value, "threads": applied_threads(), "wall_s": None,
+        "features": cfg.predictor.features.value, "threads": info.threads, "wall_s": None,
+        "overrides": list(info.overrides), "sweep": info.sweep,
         "r_gru": None if predictor is None else [float(v) for v in predictor.r_gru],
         "summary": summarise(table, names),
     }
