@@ -17,7 +17,7 @@ from matplotlib.image import imread
 
 from uuvgrukf.analysis import metrics as mf
 from uuvgrukf.errors import UserError
-from uuvgrukf.stages.report import CLAIMS, run_report
+from uuvgrukf.report import CLAIMS, run_report
 
 RUN_FIGURES = {
     "fig8_ideal_errors.png", "fig9_trajectories_2d.png", "fig10_trajectories_3d.png",

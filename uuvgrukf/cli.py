@@ -64,7 +64,7 @@ def report(
 ) -> None:
     """Write report.md, report.html, figures/*.png and tables/*.csv from evaluate results."""
     from uuvgrukf.errors import UserError
-    from uuvgrukf.stages.report import run_report
+    from uuvgrukf.report import run_report
 
     try:
         path = run_report(dirs, out)

@@ -35,7 +35,7 @@ from uuvgrukf.errors import UserError
 from uuvgrukf.io import write_atomic, write_text_atomic
 from uuvgrukf.kernels.kinematics import wrap_angle
 from uuvgrukf.schema import METRIC_COLUMNS, RUN_KIND, RUN_SCHEMA_VERSION, TIMESERIES_COLUMNS
-from uuvgrukf.stages import figures
+from uuvgrukf.report import figures
 from uuvgrukf.state import GROUP_OF, STATE
 
 log = logging.getLogger("uuvgrukf")
