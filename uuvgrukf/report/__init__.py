@@ -34,8 +34,8 @@ from uuvgrukf.config import ESTIMATORS, GRU_ESTIMATORS
 from uuvgrukf.errors import UserError
 from uuvgrukf.io import write_atomic, write_text_atomic
 from uuvgrukf.kernels.kinematics import wrap_angle
-from uuvgrukf.schema import METRIC_COLUMNS, RUN_KIND, RUN_SCHEMA_VERSION, TIMESERIES_COLUMNS
 from uuvgrukf.report import figures
+from uuvgrukf.schema import METRIC_COLUMNS, RUN_KIND, RUN_SCHEMA_VERSION, TIMESERIES_COLUMNS
 from uuvgrukf.state import GROUP_OF, STATE
 
 log = logging.getLogger("uuvgrukf")
