@@ -7,6 +7,7 @@ predictor:
 train:
   single_trajectory: true
   train_fraction: 0.8
+  mirror: false       # absolute features are not mirror-symmetric
 paths:
   dataset: data/paper/leader.parquet
   model: data/paper/gru.pt

@@ -10,30 +10,21 @@ from __future__ import annotations
 
 import numpy as np
 
+from uuvgrukf.timegrid import steps_per
+
 
 def broadcast_steps(n_steps: int, dt: float, period_s: float) -> np.ndarray:
     """True at the steps k whose time k dt is a multiple of the broadcast period (k = 0 included).
 
     Shapes: ``() -> (n_steps,)`` bool.
     """
-    if not dt > 0:
-        raise ValueError(f"the control period dt must be > 0, got {dt}")
-    if not period_s > 0:
-        raise ValueError(f"the broadcast period must be > 0 s, got {period_s}")
-    ratio = period_s / dt
-    m = round(ratio)
-    if m < 1 or abs(ratio - m) > 1e-9 * ratio:
-        raise ValueError(
-            f"the broadcast period {period_s} s must be an integer multiple of the control period dt = {dt} s"
-        )
+    m = steps_per(period_s, dt, "the broadcast period")
     return np.arange(n_steps) % m == 0
 
 
-def _check_rate(loss_rate: float, upper_closed: bool) -> None:
-    ok = 0.0 <= loss_rate <= 1.0 if upper_closed else 0.0 <= loss_rate < 1.0
-    interval = "[0, 1]" if upper_closed else "[0, 1)"
-    if not ok:
-        raise ValueError(f"the loss rate must be in {interval}, got {loss_rate}")
+def _check_rate(loss_rate: float) -> None:
+    if not 0.0 <= loss_rate <= 1.0:
+        raise ValueError(f"the loss rate must be in [0, 1], got {loss_rate}")
 
 
 def bernoulli_lost(rng: np.random.Generator, shape: int | tuple[int, ...], loss_rate: float) -> np.ndarray:
@@ -43,7 +34,7 @@ def bernoulli_lost(rng: np.random.Generator, shape: int | tuple[int, ...], loss_
     higher one loses, and the generator advances by the same number of draws whatever the rate.
     Shapes: ``shape -> shape`` bool.
     """
-    _check_rate(loss_rate, upper_closed=True)
+    _check_rate(loss_rate)
     u = rng.random(shape)
     return u < loss_rate
 
@@ -55,14 +46,18 @@ def gilbert_elliott_lost(
 
     P(bad -> good) = 1 / mean_burst, P(good -> bad) = loss_rate / (mean_burst (1 - loss_rate)), so the
     stationary loss rate is loss_rate and bursts are geometric with mean mean_burst; the first packet's
-    state is drawn from the stationary distribution. Draws exactly B M L uniforms whatever the parameters.
+    state is drawn from the stationary distribution. loss_rate = 1 loses every packet (a fault test).
+    Draws exactly B M L uniforms whatever the parameters.
     Shapes: ``(B, M, L) -> (B, M, L)`` bool.
     """
     if len(shape) != 3:
         raise ValueError(f"shape must be (episodes, packets, links), got {shape}")
-    _check_rate(loss_rate, upper_closed=False)
+    _check_rate(loss_rate)
     if not mean_burst >= 1.0:
         raise ValueError(f"the mean burst length must be >= 1 packet, got {mean_burst}")
+    if loss_rate == 1.0:  # total loss, as for Bernoulli: the chain never leaves the bad state
+        rng.random(shape)  # the same number of draws as any other rate
+        return np.ones(shape, dtype=bool)
     p_bg = 1.0 / mean_burst
     p_gb = loss_rate / (mean_burst * (1.0 - loss_rate))
     if p_gb > 1.0:

@@ -22,6 +22,7 @@ import numpy as np
 from uuvgrukf.config import Features
 from uuvgrukf.kernels.kinematics import rot_z, wrap_angle
 from uuvgrukf.state import N_STATE
+from uuvgrukf.timegrid import steps_per
 
 # z-score std floors per index (MATH §6): 0.01 m, 1e-3 rad, 1e-3 m/s, 1e-4 rad/s
 INCREMENT_STD_FLOOR = np.array([1e-2] * 3 + [1e-3] * 2 + [1e-3] * 3 + [1e-4] * 2)
@@ -47,10 +48,7 @@ def resample(t: np.ndarray, states: np.ndarray, period_s: float) -> np.ndarray:
     k = np.rint(t / dt).astype(np.int64)
     if dt <= 0 or np.any(np.diff(k) != 1) or not np.allclose(k * dt, t, rtol=0.0, atol=1e-6 * dt):
         raise ValueError("the record's time stamps are not uniformly spaced")
-    ratio = period_s / dt
-    step = round(ratio)
-    if step < 1 or abs(ratio - step) > 1e-6 * max(1.0, ratio):
-        raise ValueError(f"sample period {period_s} s is not a multiple of the record's step {dt:g} s")
+    step = steps_per(period_s, dt, "the sample period")
     return states[k % step == 0]
 
 

@@ -7,9 +7,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uuvgrukf.config import Config
+from uuvgrukf.config import Config, FormationConfig
 from uuvgrukf.kernels.controller import ControllerParams
 from uuvgrukf.kernels.current import make_current
+from uuvgrukf.kernels.formation import triangle_offsets
 from uuvgrukf.kernels.kinematics import body_to_ned
 from uuvgrukf.kernels.plant import PlantParams
 from uuvgrukf.kernels.reference import SpiralPlan, plan_at
@@ -45,6 +46,13 @@ class Episodes:
 
     def as_columns(self) -> dict[str, np.ndarray]:
         return {f: getattr(self, f) for f in EPISODE_FIELDS}
+
+
+def formation_offsets(formation: FormationConfig) -> np.ndarray:
+    """Follower offsets [rho_x, rho_y, dz] ``(F, 3)``: explicit, or the paper's triangle (MATH Eq. 31)."""
+    if formation.offsets is not None:
+        return np.asarray(formation.offsets, float).reshape(-1, 3)
+    return triangle_offsets(formation.distance, math.radians(formation.angle_deg))
 
 
 def paper_episodes(cfg: Config, n: int = 1) -> Episodes:
@@ -104,7 +112,7 @@ def build_params(cfg: Config, episodes: Episodes, with_followers: bool = True) -
         centres=np.asarray(c.centres, float), width=c.width, gamma=c.gamma, sigma=c.sigma, dt=cfg.scenario.dt,
         w0=c.w0,
     )
-    offsets = np.asarray(cfg.formation.offset_array(), float) if with_followers else np.zeros((0, 3))
+    offsets = formation_offsets(cfg.formation) if with_followers else np.zeros((0, 3))
     return SimParams(
         dt=cfg.scenario.dt, n_steps=cfg.scenario.n_steps, plan=plan, plant=plant, controller=controller,
         offsets=offsets, compensate_current=c.compensate_current,

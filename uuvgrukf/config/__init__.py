@@ -1,0 +1,40 @@
+"""Typed configuration: plain values, validated once at the CLI edge (DESIGN §10).
+
+- :mod:`uuvgrukf.config.groups`: one frozen dataclass per concern (``conf/<group>/*.yaml`` mirrors them),
+  each with its own ``check()``;
+- :mod:`uuvgrukf.config.checks`: :func:`validate`, the group checks plus the rules across groups;
+- :mod:`uuvgrukf.config.load`: :func:`load` (plain dict -> validated :class:`Config`) and :func:`to_dict`.
+"""
+
+from uuvgrukf.config.checks import check_across_groups, validate
+from uuvgrukf.config.groups import (
+    ESTIMATORS,
+    GRU_ESTIMATORS,
+    ChannelConfig,
+    ChannelKind,
+    Config,
+    ControllerConfig,
+    CurrentConfig,
+    EvaluateConfig,
+    Features,
+    FormationConfig,
+    GenerateConfig,
+    KalmanConfig,
+    KFBackendKind,
+    MetricsConfig,
+    PathsConfig,
+    PlantConfig,
+    PredictorConfig,
+    ScenarioConfig,
+    Switching,
+    TrainConfig,
+    Transition,
+)
+from uuvgrukf.config.load import load, to_dict
+
+__all__ = [
+    "ESTIMATORS", "GRU_ESTIMATORS", "ChannelConfig", "ChannelKind", "Config", "ControllerConfig", "CurrentConfig",
+    "EvaluateConfig", "Features", "FormationConfig", "GenerateConfig", "KFBackendKind", "KalmanConfig",
+    "MetricsConfig", "PathsConfig", "PlantConfig", "PredictorConfig", "ScenarioConfig", "Switching", "TrainConfig",
+    "Transition", "check_across_groups", "load", "to_dict", "validate",
+]

@@ -1,0 +1,40 @@
+"""Validation: every group's own ``check()``, then the rules that span groups (DESIGN §10)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from uuvgrukf.config.groups import Config, Features, require
+from uuvgrukf.timegrid import steps_per
+
+
+def _multiple_of_dt(key: str, period_s: float, dt: float) -> None:
+    try:
+        steps_per(period_s, dt)
+    except ValueError:
+        require(False, f"{key} ({period_s}) must be an integer multiple of scenario.dt ({dt})")
+
+
+def check_across_groups(cfg: Config) -> None:
+    """Rules that involve more than one group."""
+    s = cfg.scenario
+    n = cfg.formation.n_followers
+    require(len(s.followers_init) == n,
+            f"scenario.followers_init has {len(s.followers_init)} entries but the formation has {n} followers")
+    _multiple_of_dt("channel.broadcast_period_s", cfg.channel.broadcast_period_s, s.dt)
+    _multiple_of_dt("predictor.sample_period_s", cfg.predictor.sample_period_s, s.dt)
+    require(not cfg.train.mirror or cfg.predictor.features is Features.increment,
+            "train.mirror=true needs predictor.features=increment (absolute features are not mirror-symmetric); "
+            "set train.mirror=false")
+    require(cfg.metrics.t0_s < s.duration_s,
+            f"metrics.t0_s ({cfg.metrics.t0_s}) must be in [0, scenario.duration_s = {s.duration_s})")
+
+
+def validate(cfg: Config) -> None:
+    """Raise :class:`UserError` naming the first offending key."""
+    cfg.check()
+    for f in dataclasses.fields(cfg):
+        group = getattr(cfg, f.name)
+        if dataclasses.is_dataclass(group):
+            group.check()
+    check_across_groups(cfg)

@@ -1,0 +1,349 @@
+"""The config groups: one frozen dataclass per concern, each with the checks that concern only itself.
+
+The YAML under ``conf/<group>/`` mirrors these dataclasses and holds the same defaults (a test compares them
+key by key). Units and the paper's symbols are in the field comments (MATH §7 has the values and their
+provenance). ``check()`` raises :class:`UserError` naming the key; rules across groups are in
+:func:`uuvgrukf.config.checks.check_across_groups`.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+from uuvgrukf.errors import UserError
+
+
+def require(cond: bool, message: str) -> None:
+    if not cond:
+        raise UserError(message)
+
+
+def require_range(key: str, r: list[float], lo: float | None = None) -> None:
+    require(len(r) == 2 and r[0] <= r[1], f"{key}: expected a range [low, high] with low <= high, got {r}")
+    if lo is not None:
+        require(r[0] >= lo, f"{key}: values must be >= {lo}, got {r}")
+
+
+def require_positive(group: object, prefix: str, names: tuple[str, ...]) -> None:
+    for name in names:
+        v = getattr(group, name)
+        require(v > 0, f"{prefix}.{name} must be > 0, got {v}")
+
+
+class Switching(enum.Enum):
+    """Switching term of the sliding-mode law (MATH A3)."""
+
+    sat = "sat"  # boundary layer: sat(s / phi)
+    tanh = "tanh"  # smooth: tanh(s / phi)
+    sign = "sign"  # the paper-literal sgn(s)
+
+
+class ChannelKind(enum.Enum):
+    bernoulli = "bernoulli"
+    gilbert_elliott = "gilbert_elliott"
+    none = "none"
+
+
+class Transition(enum.Enum):
+    """KF mean transition: MATH Variant B (``kinematic``) or Variant A (``cv``)."""
+
+    kinematic = "kinematic"
+    cv = "cv"
+
+
+class KFBackendKind(enum.Enum):
+    """Which implementation runs the KF: the batched numpy kernel or one filterpy filter per row."""
+
+    batched = "batched"
+    filterpy = "filterpy"
+
+
+class Features(enum.Enum):
+    """GRU features (MATH §6): the paper's z-scored [eta; eta_dot] or heading-frame increments."""
+
+    absolute = "absolute"
+    increment = "increment"
+
+
+ESTIMATORS = ("ideal", "hold", "kf", "gru", "gru_kf")
+GRU_ESTIMATORS = ("gru", "gru_kf")
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    duration_s: float = 1500.0  # simulated time [s] (paper: 1500 s)
+    dt: float = 0.1  # control period T [s]; the simulation step
+    radius: float = 50.0  # spiral radius R_t [m], MATH S1
+    yaw_rate: float = 0.03  # planned yaw rate r [rad/s], MATH S1 (sign = turn direction)
+    dive_rate: float = 0.1  # dive rate w_z [m/s], MATH S1
+    start: list[float] = field(default_factory=lambda: [0.0, 0.0, 10.0, 0.0])  # leader start x, y, z [m], psi [rad]
+    pitch_on_path: bool = True  # theta_1d = -atan(w_z / (R_t r)); False: theta_1d = 0 (descent by heave)
+    # initial [x, y, z, theta, psi, u] of each follower (MATH §7); u is surge [m/s]
+    followers_init: list[list[float]] = field(
+        default_factory=lambda: [[-12.0, -9.0, 12.0, 0.0, 0.0, 1.5], [-6.0, 10.0, 8.0, 0.0, 0.0, 1.5]]
+    )
+
+    @property
+    def n_steps(self) -> int:
+        """Control steps k = 0 .. K-1 at t = k dt, K = duration / dt: 1500 s -> 15000 steps and 375 broadcasts
+        at t = 0, 4, ..., 1496 s (MATH §5)."""
+        return max(1, round(self.duration_s / self.dt))
+
+    def check(self) -> None:
+        require_positive(self, "scenario", ("duration_s", "dt", "radius"))
+        require(self.dt <= self.duration_s,
+                f"scenario.dt ({self.dt}) must not exceed scenario.duration_s ({self.duration_s})")
+        require(self.yaw_rate != 0, "scenario.yaw_rate must be non-zero (a spiral needs a turn)")
+        require(len(self.start) == 4, f"scenario.start: expected [x, y, z, psi], got {self.start}")
+        require(all(len(f) == 6 for f in self.followers_init),
+                "scenario.followers_init: expected [x, y, z, theta, psi, u] per follower")
+
+
+@dataclass(frozen=True)
+class FormationConfig:
+    distance: float = 10.0  # leader-follower distance L [m], MATH Eq. 31
+    angle_deg: float = 30.0  # formation angle beta_f [deg], MATH Eq. 31
+    # explicit offsets [rho_x, rho_y, dz] in the leader heading frame [m]; null: the paper's triangle
+    offsets: list[list[float]] | None = None
+
+    @property
+    def n_followers(self) -> int:
+        return 2 if self.offsets is None else len(self.offsets)
+
+    def check(self) -> None:
+        if self.offsets is not None:
+            require(len(self.offsets) >= 1 and all(len(o) == 3 for o in self.offsets),
+                    "formation.offsets: expected a list of [rho_x, rho_y, dz] per follower")
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    substeps: int = 1  # RK4 sub-steps per control period
+    damping: float = 0.1  # velocity-proportional uncertainty coefficient, MATH S2 (Delta = -0.1 eta_dot + ...)
+    amplitude: float = 0.05  # amplitude of the slow unmodelled term [m/s^2], MATH S2
+    frequency: float = 0.05  # its angular frequency [rad/s], MATH S2
+    sin_weights: list[float] = field(default_factory=lambda: [1.0, 0.0, 1.0, 0.1, 0.0])  # MATH S2 pattern
+    cos_weights: list[float] = field(default_factory=lambda: [0.0, 1.0, 0.0, 0.0, 0.1])
+    phase: float = 0.0  # phase of the unmodelled term [rad] (episode 0: the paper's 0)
+
+    def check(self) -> None:
+        require(self.substeps >= 1, f"plant.substeps must be >= 1, got {self.substeps}")
+        require(len(self.sin_weights) == 5 and len(self.cos_weights) == 5,
+                "plant.sin_weights and plant.cos_weights need 5 entries")
+
+
+@dataclass(frozen=True)
+class CurrentConfig:
+    enabled: bool = True
+    speed: float = 0.3  # mean current speed V_c [m/s], MATH Eq. 3, §7
+    variation: float = 0.2  # relative slow variation: V_c(t) = speed (1 + variation sin(omega t))
+    variation_frequency: float = 0.01  # omega [rad/s]
+    direction_deg: float = 30.0  # horizontal direction beta_c [deg]
+    vertical_deg: float = 0.0  # vertical angle alpha_c [deg]
+    time_constants_s: list[float] = field(default_factory=lambda: [20.0, 5.0, 5.0])  # 1/K_c per axis [s], §2.6
+
+    def check(self) -> None:
+        require(len(self.time_constants_s) == 3 and all(x > 0 for x in self.time_constants_s),
+                "current.time_constants_s: expected 3 positive values")
+        require(self.speed >= 0, f"current.speed must be >= 0, got {self.speed}")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    c1: float = 0.04  # backstepping gain c1, MATH Eq. 10
+    k: float = 0.04  # sliding-surface gain k, MATH Eq. 12
+    h: float = 3.5  # reaching gain h, MATH Eq. 16
+    beta: float = 0.05  # switching gain beta, MATH Eq. 16
+    phi: float = 0.05  # boundary layer phi, MATH A3
+    switching: Switching = Switching.sat
+    centres: list[float] = field(default_factory=lambda: [-2.0, -1.0, 0.0, 1.0, 2.0])  # RBF centres c, Eq. 18
+    width: float = 2.0  # RBF width b, Eq. 18
+    w0: float = 0.02  # initial RBF weights (FROM-SOURCE)
+    gamma: float = 5.0  # adaptation gain gamma, Eq. 27
+    sigma: float = 0.0  # sigma-modification leakage (0: the paper's law)
+    compensate_current: bool = False  # MATH A4: subtract the modelled d in the control law
+
+    def check(self) -> None:
+        require_positive(self, "controller", ("c1", "k", "h", "beta", "phi", "width", "gamma"))
+        require(self.sigma >= 0, f"controller.sigma must be >= 0, got {self.sigma}")
+        require(self.h * (self.c1 + self.k) > 0.25,
+                f"controller gains violate the stability condition h*(c1 + k) > 1/4 (MATH Eq. 17): "
+                f"h*(c1 + k) = {self.h * (self.c1 + self.k):.4g}")
+        require(len(self.centres) >= 1, "controller.centres must not be empty")
+
+
+@dataclass(frozen=True)
+class ChannelConfig:
+    kind: ChannelKind = ChannelKind.bernoulli
+    loss_rate: float = 0.1  # per packet and follower link (paper: 10 %); 1.0 = total loss (a fault test)
+    mean_burst: float = 2.0  # mean burst length [packets], gilbert_elliott only
+    broadcast_period_s: float = 4.0  # T_b [s]; an integer multiple of scenario.dt
+    # optional positioning noise std on the broadcast [position m, angle rad, speed m/s, rate rad/s]
+    noise: list[float] | None = None
+
+    def check(self) -> None:
+        require(0.0 <= self.loss_rate <= 1.0, f"channel.loss_rate must be in [0, 1], got {self.loss_rate}")
+        if self.kind is ChannelKind.gilbert_elliott:
+            require(self.mean_burst >= 1.0, f"channel.mean_burst must be >= 1, got {self.mean_burst}")
+            require(self.loss_rate == 1.0 or self.loss_rate <= self.mean_burst * (1 - self.loss_rate) + 1e-12,
+                    f"channel.loss_rate={self.loss_rate} is unreachable with channel.mean_burst="
+                    f"{self.mean_burst} (need loss_rate <= mean_burst / (mean_burst + 1), or 1 for total loss)")
+        require(self.broadcast_period_s > 0,
+                f"channel.broadcast_period_s must be > 0, got {self.broadcast_period_s}")
+        if self.noise is not None:
+            require(len(self.noise) == 4 and all(x >= 0 for x in self.noise),
+                    "channel.noise: expected 4 non-negative std values (position, angle, speed, rate)")
+
+
+@dataclass(frozen=True)
+class KalmanConfig:
+    transition: Transition = Transition.kinematic
+    backend: KFBackendKind = KFBackendKind.batched
+    p0: float = 0.01  # P0 = p0 I10, MATH §7
+    # process noise per control period, Q diag (position, angle, speed, rate), MATH §7 (Variant B)
+    q: list[float] = field(default_factory=lambda: [1e-4, 1e-7, 1e-6, 1e-8])
+    q_cv: list[float] = field(default_factory=lambda: [4e-3, 1e-6, 1e-3, 1e-8])  # Variant A's own, larger Q
+    r_true: list[float] = field(default_factory=lambda: [1e-6, 1e-10, 1e-8, 1e-12])  # noise-free packet
+    # floors of R_gru (MATH §7); evaluate adds channel.noise^2, so R_gru never falls below the packet noise
+    r_gru_floor: list[float] = field(default_factory=lambda: [0.25, 1e-4, 2.5e-3, 4e-6])
+    # coasting rule: beyond this long without a received packet the estimate stops extrapolating and holds
+    # (null: extrapolate without bound)
+    max_coast_s: float | None = 60.0
+
+    def check(self) -> None:
+        for name in ("q", "q_cv", "r_true", "r_gru_floor"):
+            v = getattr(self, name)
+            require(len(v) == 4 and all(x > 0 for x in v), f"kalman.{name}: expected 4 positive values")
+        require(self.p0 > 0, f"kalman.p0 must be > 0, got {self.p0}")
+        require(self.max_coast_s is None or self.max_coast_s >= 0,
+                f"kalman.max_coast_s must be >= 0 or null, got {self.max_coast_s}")
+
+
+@dataclass(frozen=True)
+class PredictorConfig:
+    features: Features = Features.increment
+    hidden: int = 128
+    layers: int = 1
+    window: int = 10  # W samples at the broadcast spacing
+    sample_period_s: float = 4.0  # spacing of the GRU samples [s]
+
+    def check(self) -> None:
+        require(self.hidden >= 1 and self.layers >= 1, "predictor.hidden and predictor.layers must be >= 1")
+        require(self.window >= 1, f"predictor.window must be >= 1, got {self.window}")
+        require(self.sample_period_s > 0, f"predictor.sample_period_s must be > 0, got {self.sample_period_s}")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    epochs: int = 5
+    lr: float = 1e-3
+    lr_step: int = 2  # StepLR step_size [epochs]
+    lr_gamma: float = 0.1
+    batch_size: int = 16
+    drop_last: bool = True
+    clip: float = 1.0  # per-parameter L2 gradient threshold (MATLAB 'l2norm')
+    weight_decay: float = 1e-4  # coupled L2 on weight tensors only
+    shuffle: bool = True  # one seeded shuffle ('once')
+    # paper preset: train on the first fraction of the paper trajectory's windows, validate on the rest
+    single_trajectory: bool = False
+    train_fraction: float = 0.8
+    # add the mirror image (left turn <-> right turn) of every training window; increment features only
+    mirror: bool = True
+
+    def check(self) -> None:
+        require(self.epochs >= 1, f"train.epochs must be >= 1, got {self.epochs}")
+        require(self.batch_size >= 1, f"train.batch_size must be >= 1, got {self.batch_size}")
+        require(self.lr_step >= 1, f"train.lr_step must be >= 1, got {self.lr_step}")
+        require_positive(self, "train", ("lr", "clip"))
+        require(0 < self.train_fraction < 1, f"train.train_fraction must be in (0, 1), got {self.train_fraction}")
+
+
+@dataclass(frozen=True)
+class GenerateConfig:
+    episodes: int = 64
+    splits: list[float] = field(default_factory=lambda: [0.7, 0.15, 0.15])  # train, val, test fractions
+    radius: list[float] = field(default_factory=lambda: [30.0, 80.0])  # R_t range [m]
+    yaw_rate: list[float] = field(default_factory=lambda: [0.02, 0.04])  # |r| range [rad/s]
+    both_directions: bool = True  # draw the turn direction too (left and right spirals)
+    dive_rate: list[float] = field(default_factory=lambda: [0.05, 0.15])  # w_z range [m/s]
+    start_xy: list[float] = field(default_factory=lambda: [-100.0, 100.0])  # start x, y range [m]
+    start_depth: list[float] = field(default_factory=lambda: [5.0, 30.0])  # z_0 range [m]
+    current_speed: list[float] = field(default_factory=lambda: [0.0, 0.5])  # V_c range [m/s]
+    plant_phase: list[float] = field(default_factory=lambda: [0.0, 2 * math.pi])  # uncertainty phase
+
+    def check(self) -> None:
+        require(self.episodes >= 1, f"generate.episodes must be >= 1, got {self.episodes}")
+        require(len(self.splits) == 3 and all(x >= 0 for x in self.splits) and sum(self.splits) > 0,
+                f"generate.splits: expected 3 non-negative fractions (train, val, test), got {self.splits}")
+        for name in ("radius", "yaw_rate", "dive_rate", "start_xy", "start_depth", "current_speed", "plant_phase"):
+            require_range(f"generate.{name}", getattr(self, name))
+        require(self.radius[0] > 0 and self.yaw_rate[0] > 0, "generate.radius and generate.yaw_rate must be > 0")
+        require(self.current_speed[0] >= 0, "generate.current_speed must be >= 0")
+
+
+@dataclass(frozen=True)
+class MetricsConfig:
+    t0_s: float = 100.0  # metrics after the initial transient
+    band_position: float = 0.1  # settling bands, ideal communication [m]
+    band_position_loss: float = 0.4  # with packet loss [m]
+    band_angle: float = 0.02  # [rad]
+    band_speed: float = 0.05  # [m/s]
+    band_rate: float = 0.01  # [rad/s]
+
+    def check(self) -> None:
+        require(self.t0_s >= 0, f"metrics.t0_s must be >= 0, got {self.t0_s}")
+
+
+@dataclass(frozen=True)
+class EvaluateConfig:
+    episodes: int = 20
+    estimators: list[str] = field(default_factory=lambda: list(ESTIMATORS))
+    save_timeseries: int = 1  # episodes whose full records are written
+    chunk_episodes: int | None = None  # run episodes in chunks of this size to bound memory (null: all at once)
+    progress: bool = True
+
+    def check(self) -> None:
+        require(self.episodes >= 1, f"evaluate.episodes must be >= 1, got {self.episodes}")
+        require(len(self.estimators) >= 1, "evaluate.estimators must name at least one estimator")
+        for e in self.estimators:
+            require(e in ESTIMATORS,
+                    f"evaluate.estimators: unknown estimator {e!r} (choose from {', '.join(ESTIMATORS)})")
+        require(len(set(self.estimators)) == len(self.estimators), "evaluate.estimators: duplicate estimator names")
+        require(self.save_timeseries >= 0, "evaluate.save_timeseries must be >= 0")
+        require(self.chunk_episodes is None or self.chunk_episodes >= 1, "evaluate.chunk_episodes must be >= 1 or null")
+
+
+@dataclass(frozen=True)
+class PathsConfig:
+    dataset: str = "data/leader.parquet"
+    model: str = "data/models/gru.pt"
+
+    def check(self) -> None:
+        require(bool(self.dataset) and bool(self.model), "paths.dataset and paths.model must not be empty")
+
+
+@dataclass(frozen=True)
+class Config:
+    """Everything one stage needs. Every stage composes the same tree so a run's config.yaml is complete."""
+
+    seed: int = 0  # root of every random stream (uuvgrukf.streams); a non-negative integer
+    threads: int | None = None  # torch/BLAS threads; null: all cores for a run, 1 per job in parallel sweeps
+    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    formation: FormationConfig = field(default_factory=FormationConfig)
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    current: CurrentConfig = field(default_factory=CurrentConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    channel: ChannelConfig = field(default_factory=ChannelConfig)
+    kalman: KalmanConfig = field(default_factory=KalmanConfig)
+    predictor: PredictorConfig = field(default_factory=PredictorConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    generate: GenerateConfig = field(default_factory=GenerateConfig)
+    metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
+    paths: PathsConfig = field(default_factory=PathsConfig)
+
+    def check(self) -> None:
+        require(self.seed >= 0, f"seed must be a non-negative integer, got {self.seed}")
+        require(self.threads is None or self.threads >= 1, f"threads must be >= 1 or null, got {self.threads}")
