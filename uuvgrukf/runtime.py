@@ -22,6 +22,21 @@ class RunInfo:
     sweep: dict | None = None
 
 
+def available_memory_bytes() -> int | None:
+    """Memory the kernel says a new allocation can get without swapping (Linux ``MemAvailable``), else None."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
 def resolve_threads(threads: int | None, parallel_job: bool) -> int:
     """``threads`` if set; otherwise 1 inside a parallel sweep job, else every core."""
     if threads is not None:

@@ -34,6 +34,8 @@ def build_estimator(cfg: Config, names: list[str], episodes: int, predictor: Lea
         Q = np.diag(expand_groups(k.q if k.transition is Transition.kinematic else k.q_cv))
         backend = make_backend(k.backend.value, A=A, Q=Q, transition=k.transition.value, dt=cfg.scenario.dt)
         modes = [n for n in kalman for _ in range(episodes)]
-        family = KalmanFamily(modes, backend, P0=k.p0 * np.eye(10), R_true=r_true(cfg), predictor=predictor)
+        coast = None if k.max_coast_s is None else round(k.max_coast_s / cfg.scenario.dt)
+        family = KalmanFamily(modes, backend, P0=k.p0 * np.eye(10), R_true=r_true(cfg), predictor=predictor,
+                              max_coast_steps=coast)
         blocks.append((family, np.concatenate([rows[n] for n in kalman])))
     return Stacked(blocks)

@@ -12,6 +12,12 @@ The Kalman family shares one belief layout and one step, so a batch that stacks 
     broadcast:            nu_hat := J^-1(eta_hat) eta_hat_dot; push the packet (received) or the
                           estimate after the update (lost) into the follower's history
 
+Coasting rule (``max_coast_steps``): a follower that has received no packet for more than that many steps stops
+extrapolating: its estimate holds where it is (as ``hold`` holds the last packet) while P keeps growing, and
+the GRU is not consulted, until the next received packet resets it. Without it, a long outage dead-reckons
+the last packet's rates for ever (a straight line from a t = 0 state, hundreds of metres off on the spiral);
+with it, an estimate ends at most the distance it travelled during the coast from where ``hold`` would be.
+
 Shapes: belief x ``(B, F, 10)``, P ``(B, F, 10, 10)``, nu ``(B, F, 5)``, history ``(B, F, L, 10)``.
 """
 
@@ -59,6 +65,7 @@ class KalmanBelief:
     nu: np.ndarray
     history: np.ndarray  # last L broadcast-spaced samples, oldest first
     count: np.ndarray  # (B, F) samples in the history so far (saturates at L)
+    since: np.ndarray  # (B, F) steps since the last received packet
 
 
 class KalmanFamily:
@@ -73,6 +80,7 @@ class KalmanFamily:
         P0: np.ndarray,
         R_true: np.ndarray,
         predictor: LeaderPredictor | None = None,
+        max_coast_steps: int | None = None,
     ) -> None:
         unknown = sorted(set(modes) - set(MODES))
         if unknown:
@@ -84,6 +92,7 @@ class KalmanFamily:
         if self.uses_gru and predictor is None:
             raise ValueError("the gru and gru_kf modes need a predictor")
         self.backend, self.P0, self.R_true, self.predictor = backend, P0, R_true, predictor
+        self.max_coast_steps = max_coast_steps
         self.L = predictor.history_length if predictor is not None else 1
         self.R_gru = np.diag(predictor.r_gru) if predictor is not None else None
 
@@ -96,22 +105,30 @@ class KalmanFamily:
             nu=nu_from_state(x),
             history=np.zeros((B, n_followers, self.L, 10)),
             count=np.zeros((B, n_followers), dtype=np.int64),
+            since=np.zeros((B, n_followers), dtype=np.int64),
         )
 
     def step(self, b: KalmanBelief, inputs: StepInputs) -> tuple[KalmanBelief, np.ndarray]:
-        x, P = b.x, b.P
+        x, P, since = b.x, b.P, b.since
+        coasting = None
         if inputs.k >= 1:
+            since = since + 1
             x, P = self.backend.predict(x, P, b.nu)
+            if self.max_coast_steps is not None:
+                coasting = since > self.max_coast_steps
+                x = np.where(coasting[..., None], b.x, x)  # stop extrapolating; P keeps growing
         if not inputs.broadcast:
-            return replace(b, x=x, P=P), x
+            return replace(b, x=x, P=P, since=since), x
         received = inputs.received
         x, P = self.backend.update(x, P, inputs.packet, received, self.R_true)
         if self.uses_gru:
-            x, P = self._lost_with_gru(b, x, P, ~received & (b.count >= self.L))
+            ready = ~received & (b.count >= self.L)
+            x, P = self._lost_with_gru(b, x, P, ready if coasting is None else ready & ~coasting)
         sample = np.where(received[..., None], inputs.packet, x)
         history = np.concatenate([b.history[:, :, 1:], sample[:, :, None]], axis=2)
         count = np.minimum(b.count + 1, self.L)
-        return KalmanBelief(x=x, P=P, nu=nu_from_state(x), history=history, count=count), x
+        since = np.where(received, 0, since)
+        return KalmanBelief(x=x, P=P, nu=nu_from_state(x), history=history, count=count, since=since), x
 
     def _lost_with_gru(
         self, b: KalmanBelief, x: np.ndarray, P: np.ndarray, ready: np.ndarray

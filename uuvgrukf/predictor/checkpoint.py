@@ -17,16 +17,11 @@ from uuvgrukf.errors import UserError
 from uuvgrukf.io import atomic_path
 from uuvgrukf.predictor.features import Normaliser
 from uuvgrukf.predictor.model import GRUPredictor
-from uuvgrukf.predictor.training import TrainedGRU
+from uuvgrukf.predictor.training import TrainedGRU, inference_copy
 from uuvgrukf.state import N_STATE
 
 CHECKPOINT_KIND = "uuvgrukf-gru"
-CHECKPOINT_VERSION = 1
-
-
-def card_path(model_path: str | Path) -> Path:
-    """The model card JSON beside a checkpoint (same stem)."""
-    return Path(model_path).with_suffix(".json")
+CHECKPOINT_VERSION = 2  # 2: float64 inference, mirror flag and training ranges
 
 
 def save_checkpoint(path: str | Path, content: dict) -> Path:
@@ -83,4 +78,5 @@ def load_predictor(path: str | Path, predictor_cfg: PredictorConfig) -> TrainedG
     if r_gru.shape != (10,):
         raise UserError(f"{path}: checkpoint R_gru has shape {r_gru.shape}, expected (10,)")
     model.eval()
-    return TrainedGRU(model, normaliser, saved.features, saved.window, saved.sample_period_s, r_gru, r_gru_raw)
+    return TrainedGRU(inference_copy(model), normaliser, saved.features, saved.window, saved.sample_period_s, r_gru,
+                      r_gru_raw, mirror=bool(ckpt.get("mirror", False)), ranges=ckpt.get("ranges"))

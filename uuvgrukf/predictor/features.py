@@ -7,7 +7,8 @@ the last ``history_length(features, W)`` samples at the predictor's spacing; it 
 - ``increment`` (the project default): for each consecutive pair (a, b) of the W + 1 samples,
   ``[R_z(psi_last)^T (p_b - p_a)_xy, dz, dtheta, wrap(dpsi), R_z(psi_last)^T [x_dot_b, y_dot_b], z_dot_b,
   theta_dot_b, psi_dot_b]`` with psi_last the yaw of the history's LAST sample; the target is the same vector
-  for the pair (last, next). Invariant to translation and to rotation about the vertical axis.
+  for the pair (last, next). Invariant to translation and to rotation about the vertical axis; a reflection about
+  the heading axis (left turn <-> right turn) multiplies inputs and target by ``MIRROR``.
 
 Both kinds keep the state's index layout (0-2 positions, 3-4 angles, 5-7 speeds, 8-9 rates), so the std
 floors and R_gru apply per index. Shapes: any leading batch axes ``(...)``.
@@ -27,6 +28,9 @@ from uuvgrukf.timegrid import steps_per
 # z-score std floors per index (MATH §6): 0.01 m, 1e-3 rad, 1e-3 m/s, 1e-4 rad/s
 INCREMENT_STD_FLOOR = np.array([1e-2] * 3 + [1e-3] * 2 + [1e-3] * 3 + [1e-4] * 2)
 ABSOLUTE_STD_FLOOR = np.full(N_STATE, 1e-8)
+# Reflection about the heading axis (a left turn is a mirrored right turn) acts on an increment vector by
+# negating its lateral components: dy in the heading frame, dpsi, the lateral velocity and psi_dot.
+MIRROR = np.array([1.0, -1.0, 1.0, 1.0, -1.0, 1.0, -1.0, 1.0, 1.0, -1.0])
 
 
 def history_length(features: Features, window: int) -> int:

@@ -7,6 +7,7 @@ regressionLayer half-MSE.
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 import sys
@@ -18,7 +19,7 @@ import torch
 from uuvgrukf.config import Features, PredictorConfig, TrainConfig
 from uuvgrukf.errors import UserError
 from uuvgrukf.kernels.kinematics import wrap_angle
-from uuvgrukf.predictor.features import Normaliser, decode, encode, history_length
+from uuvgrukf.predictor.features import MIRROR, Normaliser, decode, encode, history_length
 from uuvgrukf.predictor.model import GRUPredictor
 from uuvgrukf.state import N_STATE
 from uuvgrukf.streams import Streams
@@ -179,8 +180,16 @@ def fit(
     seed: int,
     progress: bool | None = None,
 ) -> tuple[GRUPredictor, Normaliser, TrainHistory]:
-    """Fit the normaliser on the raw training ``(inputs, targets)``, build the model and train it."""
+    """Fit the normaliser on the raw training ``(inputs, targets)``, build the model and train it.
+
+    With ``tcfg.mirror`` (increment features) every training window is joined by its mirror image (a left turn
+    for a right turn), so the normaliser and the network see both turn directions equally.
+    """
     generator = seeded_generator(seed)
+    if tcfg.mirror:
+        if pcfg.features is not Features.increment:
+            raise UserError("train.mirror=true needs predictor.features=increment")
+        train = (np.concatenate([train[0], train[0] * MIRROR]), np.concatenate([train[1], train[1] * MIRROR]))
     normaliser = Normaliser.fit(pcfg.features, *train)
     model = GRUPredictor(N_STATE, pcfg.hidden, pcfg.layers, N_STATE, generator=generator)
 
@@ -192,26 +201,55 @@ def fit(
     return model, normaliser, history
 
 
-def predict_next(
-    model: torch.nn.Module, normaliser: Normaliser, features: Features, histories: np.ndarray
-) -> np.ndarray:
-    """Absolute next states from absolute histories in one torch call (float32 inside).
+def inference_copy(model: torch.nn.Module) -> torch.nn.Module:
+    """A float64 copy of a trained model for prediction (training stays float32).
 
-    Shapes: ``(M, L, 10) float64 -> (M, 10) float64``.
+    In float64 a row's prediction does not depend, to ~1e-15, on how many rows one call holds, so a run split
+    into chunks of episodes gives the same GRU estimates as one batch.
+    """
+    return copy.deepcopy(model).double().eval()
+
+
+def _raw_outputs(model: torch.nn.Module, normaliser: Normaliser, raw_inputs: np.ndarray) -> np.ndarray:
+    x = torch.as_tensor(normaliser.inputs(raw_inputs), dtype=torch.float64)
+    with torch.no_grad():
+        return normaliser.outputs(model(x).numpy())
+
+
+def predict_next(
+    model: torch.nn.Module, normaliser: Normaliser, features: Features, histories: np.ndarray,
+    mirror: bool = False,
+) -> np.ndarray:
+    """Absolute next states from absolute histories in one float64 torch call (pass the model from
+    :func:`inference_copy` to avoid a copy per call).
+
+    ``mirror`` (increment features): the prediction is averaged with the mirror image of the prediction for the
+    mirrored history, ``(f(x) + MIRROR f(MIRROR x)) / 2``, which makes the predictor exactly mirror-equivariant:
+    a left turn is predicted as the mirror image of the right turn. Shapes: ``(M, L, 10) -> (M, 10)``.
     """
     histories = np.asarray(histories, dtype=float)
     if len(histories) == 0:
         return np.empty((0, N_STATE))
-    x = torch.as_tensor(normaliser.inputs(encode(features, histories)), dtype=torch.float32)
-    model.eval()
-    with torch.no_grad():
-        y = model(x).double().numpy()
-    return decode(features, histories, normaliser.outputs(y))
+    tensors = [*model.parameters(), *model.buffers()]
+    if any(t.dtype != torch.float64 for t in tensors):  # a float32 training model: predict with a copy
+        model = inference_copy(model)
+    raw = encode(features, histories)
+    if mirror:
+        both = _raw_outputs(model, normaliser, np.concatenate([raw, raw * MIRROR]))
+        m = len(raw)
+        out = 0.5 * (both[:m] + both[m:] * MIRROR)
+    else:
+        out = _raw_outputs(model, normaliser, raw)
+    return decode(features, histories, out)
 
 
 @dataclass(frozen=True)
 class TrainedGRU:
-    """A trained GRU ready for the online estimator: ``predict(histories (M, L, 10)) -> (M, 10)``."""
+    """A trained GRU ready for the online estimator: ``predict(histories (M, L, 10)) -> (M, 10)``.
+
+    ``model`` is the float64 inference copy; ``mirror``: predictions are mirror-averaged (see
+    :func:`predict_next`); ``ranges``: the plan parameters it was trained on (:mod:`uuvgrukf.predictor.coverage`).
+    """
 
     model: GRUPredictor
     normaliser: Normaliser
@@ -220,13 +258,15 @@ class TrainedGRU:
     sample_period_s: float
     r_gru: np.ndarray  # floored R_gru diagonal (10,), MATH §7
     r_gru_raw: np.ndarray  # per-feature validation MSE (10,)
+    mirror: bool = False
+    ranges: dict | None = None
 
     @property
     def history_length(self) -> int:
         return history_length(self.features, self.window)
 
     def predict(self, histories: np.ndarray) -> np.ndarray:
-        return predict_next(self.model, self.normaliser, self.features, histories)
+        return predict_next(self.model, self.normaliser, self.features, histories, self.mirror)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -294,11 +334,13 @@ def validation_report(
     histories: np.ndarray,
     nexts: np.ndarray,
     period_s: float,
+    mirror: bool = False,
 ) -> ValidationReport:
-    """Evaluate the absolute next-state prediction on held-out windows ``(n, L, 10)``, ``(n, 10)``."""
+    """Evaluate the absolute next-state prediction on held-out windows ``(n, L, 10)``, ``(n, 10)``, as the
+    online estimator will make it (float64, mirror-averaged with ``mirror``)."""
     if len(histories) == 0:
         raise ValueError("validation_report needs at least one window")
-    pred = predict_next(model, normaliser, features, histories)
+    pred = predict_next(inference_copy(model), normaliser, features, histories, mirror)
     r_gru_raw = (_residual(pred, nexts) ** 2).mean(axis=0)  # mean squared residual, bias included
     errors = {
         "gru": prediction_errors(pred, nexts),

@@ -47,6 +47,13 @@ class Record:
     received: np.ndarray  # (B, T, F)
 
 
+def record_bytes(batch: int, steps: int, vehicles: int) -> int:
+    """Bytes of the :class:`Record` of one rollout: five ``(B, T, N, 5)`` and one ``(B, T, F, 10)`` float64
+    arrays and the ``(B, T, F)`` received mask."""
+    F = vehicles - 1
+    return batch * steps * (5 * vehicles * 5 * 8 + F * 10 * 8 + F)
+
+
 def rollout(
     params: SimParams,
     estimator: Estimator,

@@ -12,7 +12,9 @@ from uuvgrukf.config import Config
 from uuvgrukf.dataset import SCHEMA_VERSION, LeaderDataset, read_dataset
 from uuvgrukf.errors import UserError
 from uuvgrukf.io import ensure_writable, write_json_atomic
-from uuvgrukf.predictor.checkpoint import card_path, save_checkpoint
+from uuvgrukf.predictor.card import card_path
+from uuvgrukf.predictor.checkpoint import save_checkpoint
+from uuvgrukf.predictor.coverage import training_ranges
 from uuvgrukf.predictor.features import history_length, make_windows, resample
 from uuvgrukf.predictor.training import fit, validation_report
 from uuvgrukf.state import expand_groups
@@ -79,6 +81,18 @@ def _split(ds: LeaderDataset, cfg: Config) -> tuple[tuple[np.ndarray, ...], tupl
     return train, val, f"by episode: {len(train_ids)} train, {len(val_ids)} val"
 
 
+SYMMETRY_NOTE = (
+    "mirror-equivariant: trained on every window and its mirror image (train.mirror), and each prediction is "
+    "averaged with the mirror of the prediction for the mirrored history, so a left turn is predicted exactly as "
+    "the mirror image of a right turn"
+)
+
+
+def _ranges(ds: LeaderDataset, ids: list[int]) -> dict[str, list[float]]:
+    """Speed, yaw rate, dive rate and depth ranges of the episodes the GRU was fitted on."""
+    return training_ranges(np.concatenate([ds.states(e)[1] for e in ids]))
+
+
 def run_train(cfg: Config) -> dict:
     """Train the GRU on ``cfg.paths.dataset``; write ``cfg.paths.model`` and its card; return the card."""
     start = time.perf_counter()
@@ -89,7 +103,8 @@ def run_train(cfg: Config) -> dict:
     train, val, split = _split(ds, cfg)
     log.info("training on %d windows, validating on %d (%s)", len(train[0]), len(val[0]), split)
     model, normaliser, history = fit(p, tr, train[:2], val[:2], cfg.seed)
-    report = validation_report(model, normaliser, p.features, val[2], val[3], p.sample_period_s)
+    report = validation_report(model, normaliser, p.features, val[2], val[3], p.sample_period_s, tr.mirror)
+    ranges = _ranges(ds, [0] if tr.single_trajectory else ds.episode_ids("train") + ds.episode_ids("val"))
     r_gru = np.maximum(report.r_gru_raw, expand_groups(cfg.kalman.r_gru_floor))
 
     dataset = {
@@ -104,6 +119,8 @@ def run_train(cfg: Config) -> dict:
         "r_gru_floor": [float(v) for v in cfg.kalman.r_gru_floor],
         "dataset": dataset,
         "history": history.to_dict(),
+        "mirror": tr.mirror,
+        "ranges": ranges,
         "version": __version__,
         "seed": cfg.seed,
     }
@@ -119,9 +136,12 @@ def run_train(cfg: Config) -> dict:
         "train_loss_per_epoch": history.train_loss,
         "val_loss_per_epoch": history.val_loss,
         "batches_per_epoch": history.batches_per_epoch,
-        "n_train_windows": history.n_train,
+        "n_train_windows": len(train[0]),
+        "n_fitted_windows": history.n_train,  # with train.mirror: the training windows and their mirror images
         "n_val_windows": history.n_val,
         "split": split,
+        "training_ranges": ranges,
+        "symmetry": SYMMETRY_NOTE if tr.mirror else "none: the GRU sees only the turn directions in its data",
         "validation": report.to_dict(),
         "r_gru_raw": checkpoint["r_gru_raw"],
         "r_gru": checkpoint["r_gru"],
