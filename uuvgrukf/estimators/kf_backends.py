@@ -41,9 +41,10 @@ class BatchedKF:
         _check_transition(transition)
         self.A, self.Q, self.transition, self.dt, self.substeps = A, Q, transition, dt, substeps
         self.H = np.eye(kalman.DIM_X)
+        self._mean = kalman.mean_transition(transition, A, dt, substeps)  # resolved once, not per step
 
     def predict(self, x, P, nu_hat):
-        return kalman.predict(x, P, nu_hat, self.A, self.Q, self.transition, self.dt, self.substeps)
+        return self._mean(x, nu_hat), kalman.predict_covariance(P, self.A, self.Q)
 
     def update(self, x, P, z, use, R):
         x, P, _ = kalman.update(x, P, z, use, R, self.H)
@@ -66,6 +67,7 @@ class FilterpyKF:
         self.A, self.Q, self.transition, self.dt, self.substeps = A, Q, transition, dt, substeps
         self.H = np.eye(kalman.DIM_X)
         self.filters: np.ndarray | None = None
+        self._kinematic = transition == "kinematic"  # resolved once, not per step
 
     def _filters_for(self, batch_shape: tuple[int, ...]) -> np.ndarray:
         if self.filters is None or self.filters.shape != batch_shape:
@@ -93,7 +95,7 @@ class FilterpyKF:
             kf = filters[idx]
             self._load(kf, x[idx], P[idx])
             kf.predict(F=self.A, Q=Q[idx])
-            if self.transition == "kinematic":
+            if self._kinematic:
                 x_row = kalman.propagate_mean_kinematic(x[idx], nu_hat[idx], self.dt, self.substeps)
                 kf.x = x_row.reshape(kalman.DIM_X, 1)
             x_out[idx], P_out[idx] = kf.x[:, 0], kf.P

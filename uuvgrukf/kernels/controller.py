@@ -9,11 +9,19 @@ Shapes: states ``(B, N, 5)``, weights ``(B, N, 5, m)``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from uuvgrukf.kernels.kinematics import wrap_angle
+from uuvgrukf.state import ETA_ANGLES
+
+SWITCHING: dict[str, Callable[[np.ndarray], np.ndarray]] = {  # sw(z) with z = s / phi (MATH A3)
+    "sat": lambda z: np.clip(z, -1.0, 1.0),  # boundary layer
+    "tanh": np.tanh,  # smooth
+    "sign": np.sign,  # the paper-literal sgn(s) (phi > 0 leaves the sign unchanged)
+}
 
 
 @dataclass(frozen=True)
@@ -23,7 +31,7 @@ class ControllerParams:
     h: float
     beta: float
     phi: float
-    switching: str  # "sat" | "tanh" | "sign"
+    switching: str  # "sat" | "tanh" | "sign", resolved once to ``switch_fn``
     centres: np.ndarray  # (m,) RBF centres c (the same value on both inputs)
     width: float  # b
     gamma: float
@@ -31,9 +39,14 @@ class ControllerParams:
     dt: float  # control period T
     w0: float = 0.02  # initial RBF weights (FROM-SOURCE)
 
+    switch_fn: Callable[[np.ndarray], np.ndarray] = field(init=False, repr=False, compare=False)
+
     def __post_init__(self) -> None:
         if not self.h * (self.c1 + self.k) > 0.25:  # |Q| > 0, MATH Eq. 17
             raise ValueError(f"h*(c1 + k) = {self.h * (self.c1 + self.k)} violates h*(c1 + k) > 1/4")
+        if self.switching not in SWITCHING:
+            raise ValueError(f"switching must be one of {tuple(SWITCHING)}, got {self.switching!r}")
+        object.__setattr__(self, "switch_fn", SWITCHING[self.switching])
 
 
 def rbf_features(p: ControllerParams, e1: np.ndarray, e1_dot: np.ndarray) -> np.ndarray:
@@ -43,11 +56,8 @@ def rbf_features(p: ControllerParams, e1: np.ndarray, e1_dot: np.ndarray) -> np.
 
 
 def switch(p: ControllerParams, s: np.ndarray) -> np.ndarray:
-    if p.switching == "sat":
-        return np.clip(s / p.phi, -1.0, 1.0)
-    if p.switching == "tanh":
-        return np.tanh(s / p.phi)
-    return np.sign(s)
+    """sw(s / phi) of MATH A3 with the function chosen once at construction."""
+    return p.switch_fn(s / p.phi)
 
 
 def control_step(
@@ -62,7 +72,7 @@ def control_step(
 ) -> tuple[np.ndarray, np.ndarray]:
     """One control period: returns (u_lin, W_hat_next). ``d_known`` is subtracted only under MATH A4's option."""
     e1 = eta - eta_d  # tracking error, Eq. 7
-    e1[..., 3:5] = wrap_angle(e1[..., 3:5])
+    e1[..., ETA_ANGLES] = wrap_angle(e1[..., ETA_ANGLES])
     e1_dot = eta_dot - eta_dot_d
     kc = p.k + p.c1
     s = kc * e1 + e1_dot  # s = k e1 + e2, e2 = e1_dot + c1 e1 (Eq. 10, 12)

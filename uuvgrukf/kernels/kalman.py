@@ -8,6 +8,8 @@ Shapes: x ``(..., 10)``, P ``(..., 10, 10)``, nu_hat ``(..., 5)``, z ``(..., 10)
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from uuvgrukf.kernels.kinematics import body_to_ned, ned_to_body, wrap_angle
@@ -52,6 +54,26 @@ def propagate_mean_cv(x: np.ndarray, A: np.ndarray) -> np.ndarray:
     return np.einsum("...ij,...j->...i", A, x)
 
 
+def mean_transition(transition: str, A: np.ndarray, dt: float, substeps: int = 1) -> Callable:
+    """The mean propagation ``(x, nu_hat) -> x_prior`` for ``transition``, resolved once (not per step):
+    "kinematic" = Variant B (needs nu_hat), "cv" = Variant A (ignores it)."""
+    if transition == "kinematic":
+        def kinematic(x: np.ndarray, nu_hat: np.ndarray | None) -> np.ndarray:
+            if nu_hat is None:
+                raise ValueError("the kinematic transition needs nu_hat")
+            return propagate_mean_kinematic(x, nu_hat, dt, substeps)
+
+        return kinematic
+    if transition == "cv":
+        return lambda x, nu_hat: propagate_mean_cv(x, A)
+    raise ValueError(f"transition must be one of {TRANSITIONS}, got {transition!r}")
+
+
+def predict_covariance(P: np.ndarray, A: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """P = A P A^T + Q (MATH Eq. 40)."""
+    return A @ P @ np.swapaxes(A, -1, -2) + Q
+
+
 def predict(
     x: np.ndarray,
     P: np.ndarray,
@@ -68,16 +90,7 @@ def predict(
     Shapes: ``(..., 10), (..., 10, 10), (..., 5), (10, 10), (10, 10) or (..., 10, 10)
     -> (..., 10), (..., 10, 10)``.
     """
-    if transition == "kinematic":
-        if nu_hat is None:
-            raise ValueError("the kinematic transition needs nu_hat")
-        x_prior = propagate_mean_kinematic(x, nu_hat, dt, substeps)
-    elif transition == "cv":
-        x_prior = propagate_mean_cv(x, A)
-    else:
-        raise ValueError(f"transition must be one of {TRANSITIONS}, got {transition!r}")
-    P_prior = A @ P @ np.swapaxes(A, -1, -2) + Q  # MATH Eq. 40
-    return x_prior, P_prior
+    return mean_transition(transition, A, dt, substeps)(x, nu_hat), predict_covariance(P, A, Q)
 
 
 def update(

@@ -21,7 +21,7 @@ from uuvgrukf.errors import UserError
 from uuvgrukf.kernels.kinematics import wrap_angle
 from uuvgrukf.predictor.features import MIRROR, Normaliser, decode, encode, history_length
 from uuvgrukf.predictor.model import GRUPredictor
-from uuvgrukf.state import N_STATE
+from uuvgrukf.state import ANGLES, N_STATE
 from uuvgrukf.streams import Streams
 
 log = logging.getLogger(__name__)
@@ -287,7 +287,7 @@ def constant_velocity(histories: np.ndarray, period_s: float) -> np.ndarray:
 
 def _residual(pred: np.ndarray, nexts: np.ndarray) -> np.ndarray:
     res = pred - nexts
-    res[:, 3:5] = wrap_angle(res[:, 3:5])
+    res[:, ANGLES] = wrap_angle(res[:, ANGLES])
     return res
 
 
