@@ -116,7 +116,8 @@ def test_comparison_csv_matches_the_run_metrics(work, run_report_dir):
         jit = worst_follower(metrics, est, "jitter_max", ("x", "y", "z")).mean()
         assert table.loc[est, "position_jitter_max_m_mean"] == pytest.approx(jit, rel=1e-12)
         for metric in mf.FOLLOWER_METRICS:  # same reduction as evaluate's summary.json
-            assert table.loc[est, f"{metric}_mean"] == pytest.approx(summary["summary"][est][metric]["mean"])
+            if summary["summary"][est][metric] is not None:  # None: ideal's loss rate (no link)
+                assert table.loc[est, f"{metric}_mean"] == pytest.approx(summary["summary"][est][metric]["mean"])
     assert table["max_position_error_m_n"].eq(2).all()
 
 

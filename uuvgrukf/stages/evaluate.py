@@ -19,6 +19,7 @@ import yaml
 
 from uuvgrukf import __version__
 from uuvgrukf.analysis import metrics as M
+from uuvgrukf.analysis.stats import comparison_summary, summarise
 from uuvgrukf.config import GRU_ESTIMATORS, ChannelKind, Config, to_dict
 from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.registry import build_estimator
@@ -168,34 +169,6 @@ def timeseries_table(rec: Record, names: list[str], E: int, n_save: int, first: 
     return pd.DataFrame(cols)
 
 
-def summarise(table: pd.DataFrame, names: list[str]) -> dict:
-    """Per estimator, metric and quantity: mean and 95 % interval over episodes of the worst follower.
-
-    ``n`` counts the episodes with a finite value; ``n_nan`` those without (a settling time that never came).
-    """
-    out: dict = {}
-    worst = table.groupby(["estimator", "episode", "quantity"], observed=True)
-    # NaN (a follower that never settles) must win the max: pandas' "max" would skip it
-    nan_max = lambda v: float(np.max(v.to_numpy()))  # noqa: E731
-    agg = {k: nan_max for k in M.METRICS} | {"min_separation_m": "min", "realised_loss_rate": "mean"}
-    per_episode = worst.agg(agg).reset_index()
-    for est in names:
-        sub = per_episode[per_episode["estimator"] == est]
-        entry: dict = {}
-        for metric in M.METRICS:
-            entry[metric] = {}
-            for q in M.QUANTITIES:
-                values = sub.loc[sub["quantity"] == q, metric].to_numpy()
-                mean, lo, hi, n = M.interval95(values)
-                entry[metric][q] = {"mean": mean, "ci95": [lo, hi], "n": n, "n_nan": int(np.isnan(values).sum())}
-        for metric in M.FOLLOWER_METRICS:
-            vals = sub.loc[sub["quantity"] == "x", metric].to_numpy()
-            mean, lo, hi, n = M.interval95(vals)
-            entry[metric] = {"mean": mean, "ci95": [lo, hi], "n": n}
-        out[est] = entry
-    return out
-
-
 def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None = None) -> dict:
     """Simulate and write the four outputs of DESIGN §8 into ``out_dir`` (each written atomically).
 
@@ -229,7 +202,7 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
         "features": cfg.predictor.features.value, "threads": info.threads, "wall_s": None,
         "overrides": list(info.overrides), "sweep": info.sweep,
         "r_gru": None if predictor is None else [float(v) for v in predictor.r_gru],
-        "summary": summarise(table, names),
+        "summary": summarise(table, names), "comparison": comparison_summary(table, names),
     }
     summary["wall_s"] = time.perf_counter() - start
     out = Path(out_dir)

@@ -1,0 +1,164 @@
+"""Episode statistics (DESIGN §8-§9): the one reduction from metric rows to the numbers evaluate records.
+
+Per episode: combine a metric's quantities per follower (``max``, or ``norm`` = the square root of the sum of
+squares, e.g. the 3-D position RMSE from the per-axis ones), then reduce over the followers (``max`` = the worst
+follower; ``min`` for the separation; ``mean`` for the loss rate). Over episodes: :func:`episode_stats`.
+
+The NaN rule, everywhere: a NaN (a settling time that never came) propagates through the per-episode reduction
+(one follower that never settles makes the episode never settle); over episodes the mean and interval are those
+of the finite values (``n`` of them), ``n_nan`` counts the others, and the worst episode is NaN when any is.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from uuvgrukf.analysis.metrics import FOLLOWER_METRICS, METRICS, QUANTITIES
+
+POSITION = ("x", "y", "z")
+LINK_FREE = ("ideal",)  # estimators that never use the acoustic link (DESIGN §5)
+LINK_METRICS = ("realised_loss_rate",)  # metrics of the link: not defined for the LINK_FREE estimators
+FOLLOWER_REDUCTION = {"min_separation_m": "min", "realised_loss_rate": "mean"}  # the rest: the worst (max)
+
+
+@dataclass(frozen=True)
+class EpisodeStats:
+    """One metric over episodes: mean and Student-t 95 % interval of the finite values, worst episode, counts."""
+
+    mean: float
+    ci95: tuple[float, float]
+    worst: float  # the worst episode (max, or min where lower is worse); NaN if any episode is NaN
+    n: int  # episodes with a finite value
+    n_nan: int  # episodes without one (never settled)
+
+    @property
+    def n_total(self) -> int:
+        return self.n + self.n_nan
+
+    def to_dict(self) -> dict:
+        return {"mean": self.mean, "ci95": list(self.ci95), "worst": self.worst, "n": self.n, "n_nan": self.n_nan}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> EpisodeStats:
+        lo, hi = d["ci95"]
+        return cls(float(d["mean"]), (float(lo), float(hi)), float(d.get("worst", math.nan)), int(d["n"]),
+                   int(d.get("n_nan", 0)))
+
+
+def episode_stats(values: np.ndarray | pd.Series, lower_is_worse: bool = False) -> EpisodeStats:
+    """Statistics of one value per episode (the NaN rule in the module docstring)."""
+    v = np.asarray(values, float)
+    finite = v[np.isfinite(v)]
+    n, n_nan = int(finite.size), int(v.size - finite.size)
+    worst = math.nan if n_nan or n == 0 else float(finite.min() if lower_is_worse else finite.max())
+    if n == 0:
+        return EpisodeStats(math.nan, (math.nan, math.nan), worst, 0, n_nan)
+    mean = float(finite.mean())
+    if n == 1:
+        return EpisodeStats(mean, (mean, mean), worst, 1, n_nan)
+    from scipy.stats import t as student_t  # scipy ships with filterpy; imported lazily
+
+    half = float(student_t.ppf(0.975, n - 1) * finite.std(ddof=1) / math.sqrt(n))
+    return EpisodeStats(mean, (mean - half, mean + half), worst, n, n_nan)
+
+
+def per_episode(metrics: pd.DataFrame, metric: str, quantities: Sequence[str], over_quantities: str = "max",
+                over_followers: str = "max") -> pd.Series:
+    """One value per (estimator, episode): ``quantities`` combined per follower, then reduced over followers.
+
+    ``metrics`` has the columns of ``metrics.parquet`` (DESIGN §8); NaN propagates (module docstring).
+    """
+    sub = metrics.loc[metrics["quantity"].astype(str).isin(quantities)]
+    frame = pd.DataFrame({"estimator": sub["estimator"].astype(str), "episode": sub["episode"].astype(int),
+                          "vehicle": sub["vehicle"], "quantity": sub["quantity"].astype(str),
+                          "value": sub[metric].astype(float)})
+    wide = frame.pivot(index=["estimator", "episode", "vehicle"], columns="quantity", values="value")
+    a = wide.reindex(columns=list(quantities)).to_numpy(float)
+    per_follower = a.max(1) if over_quantities == "max" else np.sqrt((a**2).sum(1))  # NaN propagates
+    s = pd.Series(per_follower, index=wide.index.droplevel("vehicle"), dtype=float)
+    levels = ["estimator", "episode"]
+    reduced = getattr(s.groupby(level=levels), over_followers)()
+    return reduced.mask(s.isna().groupby(level=levels).any())  # pandas' reductions skip NaN; ours must not
+
+
+def episode_values(metrics: pd.DataFrame, estimator: str, metric: str, quantities: Sequence[str],
+                   over_quantities: str = "max", over_followers: str = "max") -> pd.Series:
+    """:func:`per_episode` of one estimator, indexed by episode (empty when the estimator has no rows)."""
+    return _of(per_episode(metrics, metric, quantities, over_quantities, over_followers), estimator)
+
+
+def _of(per: pd.Series, estimator: str) -> pd.Series:
+    if estimator not in per.index.get_level_values("estimator"):
+        return pd.Series(dtype=float)
+    return per.xs(estimator, level="estimator")
+
+
+def applies(metric: str, estimator: str) -> bool:
+    """False for a link metric of an estimator that never uses the link (ideal's loss rate is no result)."""
+    return not (metric in LINK_METRICS and estimator in LINK_FREE)
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column of the estimator comparison: a metric reduced per episode, then over episodes."""
+
+    name: str  # key in summary.json's "comparison" and CSV column prefix
+    title: str  # what it measures, with its unit
+    metric: str
+    quantities: tuple[str, ...]
+    over_quantities: str = "max"
+    over_followers: str = "max"
+
+    @property
+    def lower_is_worse(self) -> bool:  # the follower reduction says which end is the worst
+        return self.over_followers == "min"
+
+
+COMPARISON = (
+    Column("max_position_error_m", "max abs position error after t0 [m]", "max_abs_after", POSITION),
+    Column("position_rmse_m", "position RMSE (3-D) after t0 [m]", "rmse", POSITION, "norm"),
+    Column("settle_time_position_s", "settling time, position [s]", "settle_time_s", POSITION),
+    Column("position_jitter_max_m", "position jitter max [m/step]", "jitter_max", POSITION),
+    Column("position_jitter_rms_m", "position jitter RMS (3-D) [m/step]", "jitter_rms", POSITION, "norm"),
+    Column("min_separation_m", "min separation [m]", "min_separation_m", ("x",), "max", "min"),
+    Column("realised_loss_rate", "realised loss rate", "realised_loss_rate", ("x",), "max", "mean"),
+)
+
+
+def comparison(metrics: pd.DataFrame, estimators: Sequence[str]) -> dict[str, dict[str, EpisodeStats | None]]:
+    """The estimator comparison: per estimator and :data:`COMPARISON` column, the episode statistics (None
+    where the column does not apply, see :func:`applies`)."""
+    per = {c.name: per_episode(metrics, c.metric, c.quantities, c.over_quantities, c.over_followers)
+           for c in COMPARISON}
+    return {est: {c.name: episode_stats(_of(per[c.name], est), c.lower_is_worse) if applies(c.metric, est) else None
+                  for c in COMPARISON} for est in estimators}
+
+
+def summarise(metrics: pd.DataFrame, estimators: Sequence[str]) -> dict:
+    """summary.json's ``"summary"``: per estimator, metric and quantity the episode statistics of the worst
+    follower; the follower metrics (separation, loss rate) once per estimator, None where they do not apply."""
+    out: dict = {}
+    per = {(m, q): per_episode(metrics, m, (q,)) for m in METRICS for q in QUANTITIES}
+    per |= {(m, "x"): per_episode(metrics, m, ("x",), over_followers=FOLLOWER_REDUCTION[m])
+            for m in FOLLOWER_METRICS}
+
+    def stats(metric: str, q: str, est: str) -> dict | None:
+        if not applies(metric, est):
+            return None
+        return episode_stats(_of(per[(metric, q)], est), FOLLOWER_REDUCTION.get(metric) == "min").to_dict()
+
+    for est in estimators:
+        out[est] = {m: {q: stats(m, q, est) for q in QUANTITIES} for m in METRICS}
+        out[est] |= {m: stats(m, "x", est) for m in FOLLOWER_METRICS}
+    return out
+
+
+def comparison_summary(metrics: pd.DataFrame, estimators: Sequence[str]) -> dict:
+    """summary.json's ``"comparison"``: :func:`comparison` as plain dicts (None where a column does not apply)."""
+    return {est: {name: None if s is None else s.to_dict() for name, s in cols.items()}
+            for est, cols in comparison(metrics, estimators).items()}
