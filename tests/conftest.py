@@ -1,4 +1,4 @@
-"""Shared fixtures: small configs and a helper that runs the real CLI in a subprocess."""
+"""Shared test helpers: small configs, a helix leader trajectory, and the real CLI in a subprocess."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from uuvgrukf.config import Config
@@ -21,6 +22,31 @@ def short_config(duration_s: float = 60.0, **groups) -> Config:
     cfg = replace(cfg, scenario=replace(cfg.scenario, duration_s=duration_s),
                   metrics=replace(cfg.metrics, t0_s=min(cfg.metrics.t0_s, duration_s / 2)))
     return replace(cfg, **groups) if groups else cfg
+
+
+def helix_leader(
+    t, radius: float = 50.0, yaw_rate: float = 0.03, dive_rate: float = 0.1, psi0: float = 0.0,
+    centre: tuple[float, float] | None = None, z0: float = 10.0, wobble: float = 0.0,
+) -> np.ndarray:
+    """A leader on a spiral dive (MATH §7 S1) as X = [eta; eta_dot], heading along the path.
+
+    psi = psi0 + yaw_rate t + wobble sin(0.05 t) (``wobble`` adds a non-steady yaw rate); the circle's
+    ``centre`` defaults to the one that puts the leader at the origin at t = 0 (MATH S1: (0, R_t) for
+    psi0 = 0); theta = -atan(dive_rate / (radius yaw_rate)) is constant. Shapes: ``(...) -> (..., 10)``.
+    """
+    t = np.asarray(t, dtype=float)
+    xc, yc = (-radius * np.sin(psi0), radius * np.cos(psi0)) if centre is None else centre
+    psi = psi0 + yaw_rate * t + wobble * np.sin(0.05 * t)
+    psi_dot = yaw_rate + 0.05 * wobble * np.cos(0.05 * t)
+    theta = np.full_like(t, -np.arctan(dive_rate / (radius * yaw_rate)))
+    speed = radius * psi_dot  # horizontal speed along the path
+    return np.stack(
+        [
+            xc + radius * np.sin(psi), yc - radius * np.cos(psi), z0 + dive_rate * t, theta, psi,
+            speed * np.cos(psi), speed * np.sin(psi), np.full_like(t, dive_rate), np.zeros_like(t), psi_dot,
+        ],
+        -1,
+    )
 
 
 def run_cli(*args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:

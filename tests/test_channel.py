@@ -16,10 +16,20 @@ def test_broadcast_schedule_of_the_paper_scenario():
     assert np.array_equal(np.flatnonzero(b), np.arange(0, 15000, 40))
 
 
-def test_broadcast_period_tolerates_float_round_off():
-    assert 0.3 / 0.1 != 3  # 2.9999999999999996
-    assert np.array_equal(np.flatnonzero(channel.broadcast_steps(10, 0.1, 0.3)), [0, 3, 6, 9])
-    assert channel.broadcast_steps(5, 0.1, 0.1).all()
+@pytest.mark.parametrize(
+    ("dt", "period", "every"),
+    [
+        (0.1, 0.3, 3),  # period / dt = 2.9999999999999996: int() or floor would give 2
+        (0.1, 0.7, 7),  # 6.999999999999999
+        (0.2, 0.6, 3),  # 2.9999999999999996
+        (0.1, 2.3, 23),  # 22.999999999999996
+        (0.01, 0.07, 7),  # 7.000000000000001: ceil would give 8
+        (0.1, 0.1, 1),  # every step
+    ],
+)
+def test_broadcast_period_tolerates_float_round_off(dt, period, every):
+    steps = channel.broadcast_steps(100, dt, period)
+    np.testing.assert_array_equal(np.flatnonzero(steps), np.arange(0, 100, every))
 
 
 @pytest.mark.parametrize("period", [4.05, 0.05, 0.0, -4.0, 4.0 + 1e-6])
@@ -91,7 +101,7 @@ def test_gilbert_elliott_stationary_rate_and_mean_burst():
 
 @pytest.mark.parametrize(
     ("loss_rate", "mean_burst"),
-    [(0.1, 0.5), (1.0, 3.0), (-0.1, 3.0), (0.6, 1.0), (0.9, 2.0)],
+    [(0.1, 0.5), (1.5, 3.0), (-0.1, 3.0), (0.6, 1.0), (0.9, 2.0)],
 )
 def test_gilbert_elliott_infeasible_parameters_raise(loss_rate, mean_burst):
     with pytest.raises(ValueError):

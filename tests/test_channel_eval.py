@@ -15,6 +15,7 @@ from conftest import short_config
 from uuvgrukf.config import ChannelConfig, ChannelKind, Config, EvaluateConfig, KalmanConfig, validate
 from uuvgrukf.errors import UserError
 from uuvgrukf.stages import evaluate
+from uuvgrukf.state import expand_groups
 
 ALL = ["ideal", "hold", "kf", "gru", "gru_kf"]
 NOISE = [0.1, 0.005, 0.01, 0.001]
@@ -35,7 +36,7 @@ class LastSamplePredictor:
     """Test-only LeaderPredictor: the last sample of the history (a zero-order hold at the GRU's place)."""
 
     history_length = 3
-    r_gru = np.repeat(KalmanConfig().r_gru_floor, [3, 2, 3, 2])
+    r_gru = expand_groups(KalmanConfig().r_gru_floor)
 
     def predict(self, histories: np.ndarray) -> np.ndarray:
         return histories[:, -1].copy()
@@ -164,7 +165,7 @@ def test_channel_kinds_at_the_extremes(kind, rate, expect_received):
 
 def test_positioning_noise_draw_is_common_to_the_followers_and_has_the_configured_std():
     E = 200
-    sigma = np.repeat(NOISE, [3, 2, 3, 2])
+    sigma = expand_groups(NOISE)
     broadcast, _, noise = evaluate.draw_channel(config(noise=NOISE), E, 2)
     assert noise.shape == (E, broadcast.sum(), 1, 10)  # one packet per broadcast, the same for both followers
     flat = noise.reshape(-1, 10)

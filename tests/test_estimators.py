@@ -29,12 +29,13 @@ from uuvgrukf.estimators.strategies import KalmanFamily
 from uuvgrukf.kernels import kalman
 from uuvgrukf.sim.rollout import Record
 from uuvgrukf.stages import evaluate
+from uuvgrukf.state import expand_groups
 
 DURATION = 200.0  # s: 51 broadcasts (t = 0, 4, ..., 200), 100 s of metrics after t0 = 100 s
-R_GRU = np.repeat(KalmanConfig().r_gru_floor, [3, 2, 3, 2])  # the floored R_gru of MATH §7
+R_GRU = expand_groups(KalmanConfig().r_gru_floor)  # the floored R_gru of MATH §7
 OFFSET = np.array([10.0, 10.0, 0, 0, 0, 0, 0, 0, 0, 0])  # a bad prediction: 10 m off on x and y
 ALL = ("ideal", "hold", "kf", "gru", "gru_kf")
-DELTA = np.repeat([1.0, 0.05, 0.1, 0.01], [3, 2, 3, 2])  # a packet far from the prior, per component
+DELTA = expand_groups([1.0, 0.05, 0.1, 0.01])  # a packet far from the prior, per component
 
 
 def config(duration: float = DURATION, names: tuple[str, ...] = ("ideal",), episodes: int = 1, **channel) -> Config:
@@ -385,12 +386,12 @@ def test_filterpy_backend_matches_batched_through_the_estimator():
 
 
 NOISE = [0.1, 0.005, 0.01, 0.001]  # std: position m, angle rad, speed m/s, rate rad/s (MATH §7)
-SIGMA = np.repeat(NOISE, [3, 2, 3, 2])
+SIGMA = expand_groups(NOISE)
 
 
 def test_r_true_is_the_noise_covariance_with_noise_and_a_near_reset_without():
     np.testing.assert_array_equal(r_true(config(noise=NOISE)), np.diag(SIGMA**2))
-    np.testing.assert_array_equal(r_true(config()), np.diag(np.repeat(KalmanConfig().r_true, [3, 2, 3, 2])))
+    np.testing.assert_array_equal(r_true(config()), np.diag(expand_groups(KalmanConfig().r_true)))
 
 
 def test_kf_filters_positioning_noise_hold_passes_it_through():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import helix_leader
 
 from uuvgrukf.config import Features
 from uuvgrukf.predictor.features import (
@@ -21,21 +22,9 @@ from uuvgrukf.state import expand_groups
 KINDS = list(Features)
 
 
-def helix(t, rho=40.0, r=0.03, w=0.1, psi0=0.3, xc=5.0, yc=-7.0, z0=10.0, wobble=0.0):
-    """A spiral dive X (T, 10) with heading along the path; ``wobble`` adds a non-steady yaw-rate term."""
-    t = np.asarray(t, dtype=float)
-    psi = psi0 + r * t + wobble * np.sin(0.05 * t)
-    psi_dot = r + 0.05 * wobble * np.cos(0.05 * t)
-    theta = np.full_like(t, -np.arctan(w / (rho * r)))
-    X = np.stack(
-        [
-            xc + rho * np.sin(psi), yc - rho * np.cos(psi), z0 + w * t, theta, psi,
-            rho * psi_dot * np.cos(psi), rho * psi_dot * np.sin(psi), np.full_like(t, w), np.zeros_like(t),
-            psi_dot,
-        ],
-        -1,
-    )
-    return X
+def helix(t, psi0=0.3, wobble=0.0):
+    """A spiral dive X (T, 10) off the origin, heading along the path; ``wobble``: a non-steady yaw rate."""
+    return helix_leader(t, radius=40.0, psi0=psi0, centre=(5.0, -7.0), wobble=wobble)
 
 
 def rotate_translate(X, a, shift):
@@ -70,19 +59,55 @@ def test_resample_refuses_a_period_that_is_not_a_multiple_of_dt():
         resample(t, np.zeros((100, 10)), 4.0)
 
 
+def straight_run(psi: float, n: int, U: float = 1.5, w: float = 0.1, dt: float = 4.0) -> np.ndarray:
+    """n samples, ``dt`` apart, of a run at constant speed U along heading psi, diving at w. ``(n, 10)``."""
+    k = np.arange(n)[:, None]
+    X = np.zeros((n, 10))
+    X[:, 0:3] = np.array([3.0, -4.0, 10.0]) + k * dt * np.array([U * np.cos(psi), U * np.sin(psi), w])
+    X[:, 3], X[:, 4] = -0.05, psi
+    X[:, 5:8] = [U * np.cos(psi), U * np.sin(psi), w]
+    return X
+
+
+@pytest.mark.parametrize("psi", [0.0, 0.7, -2.5, np.pi, 3 * np.pi + 0.2])
+def test_increments_of_a_straight_run_are_the_distance_along_the_heading_whatever_the_heading(psi):
+    U, w, dt = 1.5, 0.1, 4.0
+    X = straight_run(psi, 7, U, w, dt)
+    expected = np.array([U * dt, 0.0, w * dt, 0.0, 0.0, U, 0.0, w, 0.0, 0.0])
+    np.testing.assert_allclose(encode(Features.increment, X[:6]), np.tile(expected, (5, 1)), atol=1e-12)
+    np.testing.assert_allclose(target(Features.increment, X[:6], X[6]), expected, atol=1e-12)
+    np.testing.assert_allclose(decode(Features.increment, X[:6], expected), X[6], atol=1e-12)
+
+
+@pytest.mark.parametrize("psi0", [0.3, -1.9, 7.0])
+def test_increments_on_a_circle_are_the_chord_in_the_heading_frame(psi0):
+    """On a turn of radius rho at yaw rate r, one period dt is the chord rho [sin(r dt), 1 - cos(r dt)] seen from
+    the heading at its start (to starboard) and rho [sin(r dt), -(1 - cos(r dt))] from the heading at its end."""
+    rho, r, w, dt = 40.0, 0.03, 0.1, 4.0
+    X = helix_leader(np.arange(7) * dt, radius=rho, yaw_rate=r, dive_rate=w, psi0=psi0, centre=(5.0, -7.0))
+    a, U = r * dt, rho * r
+    tgt = target(Features.increment, X[:6], X[6])
+    np.testing.assert_allclose(
+        tgt, [rho * np.sin(a), rho * (1 - np.cos(a)), w * dt, 0, a, U * np.cos(a), U * np.sin(a), w, 0, r], atol=1e-12
+    )
+    last_input = encode(Features.increment, X[:6])[-1]
+    np.testing.assert_allclose(
+        last_input, [rho * np.sin(a), -rho * (1 - np.cos(a)), w * dt, 0, a, U, 0, w, 0, r], atol=1e-12
+    )
+
+
 @pytest.mark.parametrize("features", KINDS)
-def test_encode_target_decode_round_trip_is_exact(features):
-    """absolute history -> inputs -> the perfect target -> decode gives the true next state to round-off."""
+def test_decode_inverts_target(features):
+    """absolute history -> the perfect target -> decode gives the true next state to round-off."""
     X = helix(np.arange(0, 400, 4.0), wobble=0.5)
     L = history_length(features, 6)
     histories = np.stack([X[i:i + L] for i in range(len(X) - L)])
     nexts = X[L:]
-    inputs = encode(features, histories)
-    assert inputs.shape == (len(nexts), 6, 10)
+    assert encode(features, histories).shape == (len(nexts), 6, 10)
     out = decode(features, histories, target(features, histories, nexts))
     np.testing.assert_allclose(out, nexts, rtol=0, atol=1e-10)
     if features is Features.absolute:
-        np.testing.assert_array_equal(inputs, histories)
+        np.testing.assert_array_equal(encode(features, histories), histories)
 
 
 def test_increment_features_are_invariant_to_rotation_about_vertical_and_translation():

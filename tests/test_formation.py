@@ -1,14 +1,7 @@
 import numpy as np
+from conftest import helix_leader
 
 from uuvgrukf.kernels.formation import follower_desired, triangle_offsets, turn_radius
-
-
-def helix_leader(t, R=50.0, r=0.03, wz=0.1):
-    U = R * r
-    psi = r * t
-    eta = [R * np.sin(psi), R * (1 - np.cos(psi)), 10 + wz * t, -np.arctan(wz / U), psi]
-    eta_dot = [U * np.cos(psi), U * np.sin(psi), wz, 0.0, r]
-    return np.array(eta + eta_dot)
 
 
 def test_paper_numbers_of_the_triangle():

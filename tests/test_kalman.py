@@ -4,44 +4,25 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import helix_leader
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from uuvgrukf.estimators.kf_backends import BatchedKF, FilterpyKF, make_backend
 from uuvgrukf.kernels import kalman
 from uuvgrukf.kernels.kinematics import body_to_ned, ned_to_body
+from uuvgrukf.state import expand_groups
 
 DT = 0.1
 STEPS_PER_BROADCAST = 40  # 4 s broadcast period at dt = 0.1 s
-Q_KF = np.diag([1e-4] * 3 + [1e-7] * 2 + [1e-6] * 3 + [1e-8] * 2)  # MATH §7, per dt
-R_TRUE = np.diag([1e-6] * 3 + [1e-10] * 2 + [1e-8] * 3 + [1e-12] * 2)  # MATH §7
-R_LARGE = np.diag([0.25] * 3 + [1e-4] * 2 + [2.5e-3] * 3 + [4e-6] * 2)  # R_gru-like floor, MATH §7
+Q_KF = np.diag(expand_groups([1e-4, 1e-7, 1e-6, 1e-8]))  # MATH §7, per dt
+R_TRUE = np.diag(expand_groups([1e-6, 1e-10, 1e-8, 1e-12]))  # MATH §7
+R_LARGE = np.diag(expand_groups([0.25, 1e-4, 2.5e-3, 4e-6]))  # R_gru-like floor, MATH §7
 P0 = 0.01 * np.eye(10)
-
-RADIUS, YAW_RATE, DIVE_RATE, Z0 = 50.0, 0.03, 0.1, 10.0
-
-
-def helix_state(t) -> np.ndarray:
-    """Leader plan of MATH §7 S1 as X = [eta; eta_dot]. Shapes: ``(...) -> (..., 10)``."""
-    t = np.asarray(t, dtype=float)
-    R, r, wz = RADIUS, YAW_RATE, DIVE_RATE
-    theta = np.full_like(t, -np.arctan(wz / (R * r)))
-    eta = np.stack([R * np.sin(r * t), R * (1 - np.cos(r * t)), Z0 + wz * t, theta, r * t], -1)
-    eta_dot = np.stack(
-        [
-            R * r * np.cos(r * t),
-            R * r * np.sin(r * t),
-            np.full_like(t, wz),
-            np.zeros_like(t),
-            np.full_like(t, r),
-        ],
-        -1,
-    )
-    return np.concatenate([eta, eta_dot], -1)
 
 
 def helix_nu() -> np.ndarray:
-    X0 = helix_state(0.0)
+    X0 = helix_leader(0.0)
     return ned_to_body(X0[:5], X0[5:])
 
 
@@ -68,7 +49,7 @@ def test_batched_equals_filterpy_on_random_sequences(transition, R_name):
     R = R_TRUE if R_name == "true" else R_LARGE
     A = kalman.transition_matrix(DT)
     t0 = rng.uniform(0.0, 200.0, batch)
-    X_true = helix_state(t0[None] + DT * np.arange(n_steps)[:, None, None])  # (T, 3, 2, 10)
+    X_true = helix_leader(t0[None] + DT * np.arange(n_steps)[:, None, None])  # (T, 3, 2, 10)
     sigma = np.sqrt(np.diag(R))
     z_seq = X_true + rng.normal(size=X_true.shape) * sigma
     z_seq[..., 4] += 2 * np.pi * rng.integers(-2, 3, size=z_seq.shape[:-1])  # yaw aliases: must be wrapped
@@ -122,13 +103,13 @@ def test_partial_mask_updates_only_used_rows_and_is_batch_invariant():
 
 def test_variant_b_follows_helix_over_one_broadcast_period_and_euler_does_not():
     nu = helix_nu()
-    x = helix_state(0.0)
+    x = helix_leader(0.0)
     x_euler = x.copy()
     for _ in range(STEPS_PER_BROADCAST):
         x = kalman.propagate_mean_kinematic(x, nu, DT)
         eta = x_euler[:5] + DT * body_to_ned(x_euler[:5], nu)  # one explicit Euler step
         x_euler = np.concatenate([eta, body_to_ned(eta, nu)])
-    X_end = helix_state(STEPS_PER_BROADCAST * DT)
+    X_end = helix_leader(STEPS_PER_BROADCAST * DT)
     assert np.max(np.abs(x[:3] - X_end[:3])) < 1e-6
     assert np.max(np.abs(x - X_end)) < 1e-6
     assert np.max(np.abs(x_euler[:3] - X_end[:3])) > 1e-6  # the test discriminates RK4 from Euler
@@ -137,10 +118,10 @@ def test_variant_b_follows_helix_over_one_broadcast_period_and_euler_does_not():
 def test_variant_b_batched_and_substeps_agree():
     nu = helix_nu()
     t = np.array([[0.0, 12.3], [100.0, 733.0]])
-    X = helix_state(t)
+    X = helix_leader(t)
     one = kalman.propagate_mean_kinematic(X, np.broadcast_to(nu, (2, 2, 5)), 4.0, substeps=40)
     ten = kalman.propagate_mean_kinematic(X, np.broadcast_to(nu, (2, 2, 5)), 4.0, substeps=400)
-    np.testing.assert_allclose(one, helix_state(t + 4.0), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(one, helix_leader(t + 4.0), rtol=0, atol=1e-6)
     np.testing.assert_allclose(one, ten, rtol=0, atol=1e-6)
     alone = kalman.propagate_mean_kinematic(X[1, 0], nu, 4.0, substeps=40)
     np.testing.assert_allclose(alone, one[1, 0], rtol=0, atol=1e-14)
@@ -179,8 +160,8 @@ def _predict_period(x, P, nu, A, n=STEPS_PER_BROADCAST):
 
 def test_noise_free_packet_after_one_broadcast_period_gets_gain_at_least_099():
     A = kalman.transition_matrix(DT)
-    x, P = _predict_period(helix_state(0.0), P0, helix_nu(), A)
-    z = helix_state(STEPS_PER_BROADCAST * DT)
+    x, P = _predict_period(helix_leader(0.0), P0, helix_nu(), A)
+    z = helix_leader(STEPS_PER_BROADCAST * DT)
     _, _, K = kalman.update(x, P, z, np.array(True), R_TRUE)
     assert np.all(np.diag(K) >= 0.99), np.diag(K)
 
@@ -191,10 +172,10 @@ def test_gain_in_steady_broadcast_cycle(R_angle, near_reset):
     A = kalman.transition_matrix(DT)
     R = R_TRUE.copy()
     R[3, 3] = R[4, 4] = R_angle
-    nu, x, P = helix_nu(), helix_state(0.0), P0
+    nu, x, P = helix_nu(), helix_leader(0.0), P0
     for cycle in range(1, 6):
         x, P = _predict_period(x, P, nu, A)
-        x, P, K = kalman.update(x, P, helix_state(cycle * STEPS_PER_BROADCAST * DT), np.array(True), R)
+        x, P, K = kalman.update(x, P, helix_leader(cycle * STEPS_PER_BROADCAST * DT), np.array(True), R)
         nu = kalman.nu_from_state(x)
     assert bool(np.all(np.diag(K) >= 0.99)) is near_reset, np.diag(K)
 
@@ -210,7 +191,7 @@ def test_covariance_stays_symmetric_positive_definite(seed, transition, log_r, e
     rng = np.random.default_rng(seed)
     A = kalman.transition_matrix(DT)
     R = np.diag(10.0 ** (log_r + rng.uniform(-1, 1, 10)))
-    x = helix_state(rng.uniform(0, 300, (3,)))
+    x = helix_leader(rng.uniform(0, 300, (3,)))
     P = np.broadcast_to(P0, (3, 10, 10)) + 0.0
     nu = kalman.nu_from_state(x)
     for k in range(1, 121):
@@ -227,7 +208,7 @@ def test_covariance_stays_symmetric_positive_definite(seed, transition, log_r, e
 def test_filterpy_adapter_always_passes_columns():
     A = kalman.transition_matrix(DT)
     backend = FilterpyKF(A, Q_KF, "kinematic", DT)
-    x = helix_state(np.array([[0.0, 10.0], [20.0, 30.0], [40.0, 50.0]]))
+    x = helix_leader(np.array([[0.0, 10.0], [20.0, 30.0], [40.0, 50.0]]))
     P = np.broadcast_to(P0, (3, 2, 10, 10)) + 0.0
     x, P = backend.predict(x, P, kalman.nu_from_state(x))
     assert backend.filters.shape == (3, 2)
@@ -242,8 +223,8 @@ def test_filterpy_shape_trap_that_the_adapter_avoids():
     from filterpy.kalman import KalmanFilter
 
     kf = KalmanFilter(dim_x=10, dim_z=10)
-    kf.x = helix_state(0.0).reshape(10, 1)
-    kf.update(helix_state(0.0), R=R_TRUE, H=np.eye(10))
+    kf.x = helix_leader(0.0).reshape(10, 1)
+    kf.update(helix_leader(0.0), R=R_TRUE, H=np.eye(10))
     assert kf.x.shape != (10, 1)
 
 
@@ -252,7 +233,7 @@ def test_filterpy_shape_trap_that_the_adapter_avoids():
 def test_angle_innovation_is_wrapped(backend_name, index):
     A = kalman.transition_matrix(DT)
     backend = make_backend(backend_name, A=A, Q=Q_KF, transition="kinematic", dt=DT)
-    x = helix_state(np.array([3.0]))
+    x = helix_leader(np.array([3.0]))
     x[..., 4] += 4 * np.pi  # unwrapped yaw in state
     P = P0[None] + 0.0
     use = np.array([True])

@@ -88,16 +88,26 @@ def test_non_finite_state_names_episode_vehicle_and_time():
 
 def test_any_number_of_followers():
     """N is taken from the formation config: three followers in a row behind the leader."""
-    from uuvgrukf.config import FormationConfig, ScenarioConfig
+    from uuvgrukf.config import FormationConfig
 
     cfg = short_config(120.0)
     offsets = [[-10.0, 0.0, 0.0], [-20.0, 0.0, 0.0], [-10.0, 8.0, 2.0]]
     init = [[-10.0, 0.0, 10.0, 0.0, 0.0, 1.5], [-20.0, 0.0, 10.0, 0.0, 0.0, 1.5], [-10.0, 8.0, 12.0, 0.0, 0.0, 1.5]]
     cfg = replace(cfg, formation=replace(FormationConfig(), offsets=offsets),
                   scenario=replace(cfg.scenario, followers_init=init))
-    assert isinstance(cfg.scenario, ScenarioConfig)
     rec = run(cfg, paper_episodes(cfg, 2))
     assert rec.eta.shape[2] == 4 and rec.hat.shape[2] == 3
+    # each follower starts where scenario.followers_init puts it, heading north at u = 1.5 m/s
+    np.testing.assert_array_equal(rec.eta[:, 0, 1:], np.broadcast_to(np.array(init)[:, :5], (2, 3, 5)))
+    np.testing.assert_allclose(rec.eta_dot[:, 0, 1:], np.broadcast_to([1.5, 0, 0, 0, 0], (2, 3, 5)), atol=1e-15)
+    # each follower's desired pose is its own offset from the leader: rho rotated by psi_1, depth offset added
+    psi = rec.eta[:, :, 0, 4]
+    c, s = np.cos(psi), np.sin(psi)
+    for i, (rx, ry, dz) in enumerate(offsets, start=1):
+        rel = rec.eta_d[:, :, i, :3] - rec.eta[:, :, 0, :3]
+        np.testing.assert_allclose(rel[..., 0], c * rx - s * ry, atol=1e-9)
+        np.testing.assert_allclose(rel[..., 1], s * rx + c * ry, atol=1e-9)
+        np.testing.assert_allclose(rel[..., 2], dz, atol=1e-9)
     late = rec.t >= 60.0
     err = rec.eta[:, late, 1:, :3] - rec.eta_d[:, late, 1:, :3]
     assert np.abs(err).max() < 0.1

@@ -12,15 +12,18 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 import torch
+from conftest import helix_leader
 
 from uuvgrukf.config import Config, Features, PathsConfig
 from uuvgrukf.dataset import NU, STATE, read_dataset, write_dataset
 from uuvgrukf.errors import UserError
 from uuvgrukf.kernels.kinematics import ned_to_body, wrap_angle
-from uuvgrukf.predictor.checkpoint import card_path, load_predictor
+from uuvgrukf.predictor.card import card_path
+from uuvgrukf.predictor.checkpoint import load_predictor
 from uuvgrukf.predictor.features import make_windows, resample
 from uuvgrukf.predictor.training import predict_next
 from uuvgrukf.stages.train import run_train
+from uuvgrukf.state import expand_groups
 
 SPLITS = ["train", "train", "train", "val", "val", "test"]
 DT = 0.5  # record step [s]; the predictor samples every 4 s
@@ -28,18 +31,7 @@ DT = 0.5  # record step [s]; the predictor samples every 4 s
 
 def helix_frame(episode: int, split: str, duration: float, rho: float, r: float, psi0: float) -> pd.DataFrame:
     t = np.arange(round(duration / DT) + 1) * DT
-    w = 0.1
-    psi = psi0 + r * t
-    xc, yc = 10.0 * episode, -5.0 * episode
-    X = np.stack(
-        [
-            xc + rho * np.sin(psi), yc - rho * np.cos(psi), 10 + w * t,
-            np.full_like(t, -np.arctan(w / (rho * r))), psi,
-            rho * r * np.cos(psi), rho * r * np.sin(psi), np.full_like(t, w), np.zeros_like(t),
-            np.full_like(t, r),
-        ],
-        -1,
-    )
+    X = helix_leader(t, radius=rho, yaw_rate=r, psi0=psi0, centre=(10.0 * episode, -5.0 * episode))
     nu = ned_to_body(X[:, :5], X[:, 5:])
     frame = pd.DataFrame(np.concatenate([X, nu], 1), columns=[*STATE, *NU])
     frame.insert(0, "t", t)
@@ -96,7 +88,8 @@ def test_run_train_writes_checkpoint_and_model_card(trained):
     assert on_disk["n_train_windows"] == card["n_train_windows"]
     # 3 train episodes of 200 s at 4 s: 51 samples, 51 - 11 = 40 windows each
     assert card["n_train_windows"] == 120 and card["n_val_windows"] == 80
-    assert card["batches_per_epoch"] == math.floor(120 / 16)
+    assert card["n_fitted_windows"] == 240  # train.mirror: each window and its mirror image
+    assert card["batches_per_epoch"] == math.floor(240 / 16)
     assert card["epochs"] == 2 and card["lr_per_epoch"] == [1e-3, 1e-3]
     assert len(card["train_loss_per_epoch"]) == len(card["val_loss_per_epoch"]) == 2
     assert card["features"] == "increment" and card["seed"] == cfg.seed
@@ -109,7 +102,7 @@ def test_run_train_writes_checkpoint_and_model_card(trained):
         assert set(v["errors"][name]) == {"position_mean_m", "position_rmse_m", "heading_rms_rad"}
     assert set(v["ratios"]) == {"gru/hold", "gru/cv"}
     raw, floored = np.array(card["r_gru_raw"]), np.array(card["r_gru"])
-    floor = np.array([0.25] * 3 + [1e-4] * 2 + [2.5e-3] * 3 + [4e-6] * 2)  # kalman.r_gru_floor expanded
+    floor = expand_groups([0.25, 1e-4, 2.5e-3, 4e-6])  # kalman.r_gru_floor (MATH §7)
     np.testing.assert_array_equal(floored, np.maximum(raw, floor))
 
 
@@ -136,7 +129,8 @@ def test_checkpoint_round_trip_gives_identical_predictions(trained):
     res[:, 3:5] = wrap_angle(res[:, 3:5])  # angle residuals wrapped, as in the report
     np.testing.assert_array_equal((res**2).mean(0), card["r_gru_raw"])
     np.testing.assert_array_equal(pred.r_gru, card["r_gru"])
-    np.testing.assert_array_equal(out, predict_next(pred.model, pred.normaliser, pred.features, hist))
+    assert pred.mirror  # the default: mirror-averaged predictions
+    np.testing.assert_array_equal(out, predict_next(pred.model, pred.normaliser, pred.features, hist, pred.mirror))
 
 
 def test_same_seed_gives_identical_weights(tmp_path, trained):
@@ -180,7 +174,7 @@ def test_load_predictor_missing_and_corrupt(tmp_path, trained):
 def test_paper_preset_trains_on_episode_zero_and_says_it_is_partly_in_sample(tmp_path):
     write_helix_dataset(tmp_path / "leader.parquet", splits=["test", "train"], duration=400.0)
     cfg = make_cfg(tmp_path, features=Features.absolute)
-    cfg = replace(cfg, train=replace(cfg.train, single_trajectory=True))
+    cfg = replace(cfg, train=replace(cfg.train, single_trajectory=True, mirror=False))
     card = run_train(cfg)
     n = 101 - 10  # 400 s at 4 s: 101 samples; absolute windows need 10 + 1
     assert card["n_train_windows"] == math.floor(0.8 * n) and card["n_val_windows"] == n - math.floor(0.8 * n)
@@ -236,7 +230,8 @@ def test_no_val_episodes(tmp_path):
 
 def test_too_few_training_windows(tmp_path):
     write_helix_dataset(tmp_path / "leader.parquet", splits=["train", "val"], duration=100.0)
-    cfg = make_cfg(tmp_path)  # 26 samples - 11 = 15 windows < one batch of 16
+    cfg = make_cfg(tmp_path)  # 26 samples - 11 = 15 windows < one batch of 16 (no mirror images)
+    cfg = replace(cfg, train=replace(cfg.train, mirror=False))
     with pytest.raises(UserError, match=r"only 15 training windows.*train\.batch_size=16"):
         run_train(cfg)
     assert_nothing_written(cfg)

@@ -4,15 +4,17 @@ from __future__ import annotations
 
 import logging
 from dataclasses import replace
+from typing import ClassVar
 
 import numpy as np
 import pytest
 import torch
+from conftest import helix_leader
 
 from uuvgrukf.config import Features, PredictorConfig, TrainConfig
 from uuvgrukf.errors import UserError
 from uuvgrukf.predictor import training
-from uuvgrukf.predictor.features import Normaliser, decode, make_windows
+from uuvgrukf.predictor.features import Normaliser, make_windows
 from uuvgrukf.predictor.model import GRUPredictor
 from uuvgrukf.predictor.training import (
     clip_per_parameter,
@@ -26,27 +28,14 @@ from uuvgrukf.predictor.training import (
     train_model,
     validation_report,
 )
+from uuvgrukf.streams import Streams
 
 PCFG = PredictorConfig(hidden=8, window=4)
 
 
-def helix(t, rho=40.0, r=0.03, w=0.1, psi0=0.3, wobble=0.5):
-    t = np.asarray(t, dtype=float)
-    psi = psi0 + r * t + wobble * np.sin(0.05 * t)
-    psi_dot = r + 0.05 * wobble * np.cos(0.05 * t)
-    theta = np.full_like(t, -np.arctan(w / (rho * r)))
-    return np.stack(
-        [
-            rho * np.sin(psi), -rho * np.cos(psi), 10 + w * t, theta, psi,
-            rho * psi_dot * np.cos(psi), rho * psi_dot * np.sin(psi), np.full_like(t, w), np.zeros_like(t),
-            psi_dot,
-        ],
-        -1,
-    )
-
-
 def windows(n_samples=60, features=Features.increment, window=4, episodes=1):
-    eps = [helix(np.arange(n_samples) * 4.0, psi0=0.3 + e, rho=40.0 + 5 * e) for e in range(episodes)]
+    t = np.arange(n_samples) * 4.0
+    eps = [helix_leader(t, radius=40.0 + 5 * e, psi0=0.3 + e, centre=(0.0, 0.0), wobble=0.5) for e in range(episodes)]
     return make_windows(eps, features, window)
 
 
@@ -173,10 +162,12 @@ def test_same_seed_gives_identical_weights_and_another_seed_does_not():
     assert not all(torch.equal(sd[0][k], sd[2][k]) for k in sd[0])
 
 
-def test_seeded_generator_is_reproducible():
-    a = torch.randn(3, generator=seeded_generator(5))
-    b = torch.randn(3, generator=seeded_generator(5))
-    assert torch.equal(a, b)
+def test_seeded_generator_seeds_the_generator_and_torch_from_the_torch_stream():
+    seed = Streams(5).int_seed("torch")
+    g = seeded_generator(5)
+    assert g.initial_seed() == seed
+    assert torch.initial_seed() == seed  # the global seed too, for anything drawn without the generator
+    assert seeded_generator(6).initial_seed() == Streams(6).int_seed("torch") != seed
 
 
 def test_too_few_windows_for_one_batch_is_a_user_error():
@@ -193,24 +184,58 @@ def test_progress_logs_one_line_per_epoch_off_a_terminal(caplog):
     assert len(lines) == 3 and lines[0].startswith("epoch 1/3")
 
 
-def test_progress_bar_runs():
-    x, y = tensors(16)
-    hist = train_model(GRUPredictor(10, 8, 1, 10), x, y, x, y, TrainConfig(epochs=1), torch.Generator(), True)
-    assert hist.batches_per_epoch == 1
+def test_progress_bar_shows_epochs_and_batches_instead_of_log_lines_and_does_not_change_training(capsys, caplog):
+    x, y = tensors(32)
+
+    def train(progress):
+        model = GRUPredictor(10, 8, 1, 10, generator=torch.Generator().manual_seed(1))
+        return train_model(model, x, y, x, y, TrainConfig(epochs=3), torch.Generator().manual_seed(2), progress)
+
+    with caplog.at_level(logging.INFO, logger="uuvgrukf.predictor.training"):
+        hist = train(True)
+    out = capsys.readouterr().out
+    assert "train epoch 3/3" in out and "6/6" in out  # the bar's final state: 3 epochs x 2 batches
+    assert not [r for r in caplog.records if "epoch" in r.getMessage()]
+    logged = train(False)
+    assert hist.train_loss == logged.train_loss and hist.val_loss == logged.val_loss
+
+
+class _Exact(torch.nn.Module):
+    """A stand-in model whose normalised output is a fixed array (to check the arithmetic around the model).
+
+    It records every input it is fed in ``_Exact.seen`` (on the class: a copy made for inference records too).
+    """
+
+    seen: ClassVar[list[torch.Tensor]] = []
+
+    def __init__(self, y):
+        super().__init__()
+        self.register_buffer("y", torch.as_tensor(y, dtype=torch.float32))
+        self.one = torch.nn.Parameter(torch.ones(()))  # a parameter, like any real model
+
+    def forward(self, x):
+        _Exact.seen.append(x)
+        return self.one * self.y[: len(x)]
 
 
 @pytest.mark.parametrize("features", list(Features))
-def test_predict_next_is_the_decoded_model_output(features):
+def test_predict_next_turns_a_perfect_normalised_output_into_the_true_next_state(features):
     inputs, targets, hist, nexts = windows(40, features)
-    model, norm, _ = fit(replace(PCFG, features=features), TrainConfig(epochs=1), (inputs, targets),
-                         (inputs, targets), seed=0, progress=False)
+    norm = Normaliser.fit(features, inputs, targets)  # a non-trivial mean and std per feature
+    model = _Exact(norm.targets(targets))  # what a perfect model outputs for every window
+    _Exact.seen.clear()
     pred = predict_next(model, norm, features, hist)
     assert pred.shape == nexts.shape and pred.dtype == np.float64
-    with torch.no_grad():
-        y = model(torch.as_tensor(norm.inputs(inputs), dtype=torch.float32)).double().numpy()
-    np.testing.assert_allclose(pred, decode(features, hist, norm.outputs(y)), rtol=1e-12, atol=1e-9)
-    # batch-invariant up to float32 round-off (BLAS blocking depends on the batch size)
-    np.testing.assert_allclose(predict_next(model, norm, features, hist[:3]), pred[:3], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(pred, nexts, rtol=0, atol=1e-4)  # float32 outputs, de-normalised
+    (seen,) = _Exact.seen
+    assert seen.shape == inputs.shape
+    if features is Features.absolute:  # the model sees the z-scored history
+        np.testing.assert_allclose(seen.numpy(), (hist - norm.in_mean) / norm.in_std, rtol=1e-6, atol=1e-6)
+    assert predict_next(model, norm, features, hist[:0]).shape == (0, 10)
+    # a real GRU: each window is predicted on its own, up to float32 round-off (BLAS blocking depends on the batch)
+    gru = GRUPredictor(10, 8, 1, 10, generator=torch.Generator().manual_seed(0))
+    np.testing.assert_allclose(predict_next(gru, norm, features, hist[:3]), predict_next(gru, norm, features, hist)[:3],
+                               rtol=1e-5, atol=1e-5)
 
 
 def test_baselines_on_a_straight_constant_velocity_run():
@@ -220,17 +245,6 @@ def test_baselines_on_a_straight_constant_velocity_run():
     hist, nxt = X[None, :5], X[5][None]
     np.testing.assert_allclose(constant_velocity(hist, 4.0), nxt, atol=1e-12)
     np.testing.assert_allclose(hold_last(hist)[0, 0], 24.0)
-
-
-class _Exact(torch.nn.Module):
-    """A stand-in model whose normalised output is a fixed array (to check the report's arithmetic)."""
-
-    def __init__(self, y):
-        super().__init__()
-        self.y = torch.as_tensor(y, dtype=torch.float32)
-
-    def forward(self, x):
-        return self.y[: len(x)]
 
 
 def test_validation_report_statistics():
