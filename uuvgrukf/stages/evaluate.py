@@ -24,11 +24,13 @@ from uuvgrukf.config import GRU_ESTIMATORS, ChannelKind, Config, to_dict
 from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.registry import build_estimator
 from uuvgrukf.kernels import channel
+from uuvgrukf.predictor.card import card_path
+from uuvgrukf.predictor.coverage import out_of_distribution
 from uuvgrukf.progress import progress
-from uuvgrukf.runtime import RunInfo
+from uuvgrukf.runtime import RunInfo, available_memory_bytes
 from uuvgrukf.schema import OUTPUTS, RUN_KIND, RUN_SCHEMA_VERSION
 from uuvgrukf.sim.params import build_params, initial_state, paper_episodes
-from uuvgrukf.sim.rollout import Record, RolloutInputs, rollout
+from uuvgrukf.sim.rollout import Record, RolloutInputs, record_bytes, rollout
 from uuvgrukf.state import STATE, expand_groups
 from uuvgrukf.streams import Streams
 
@@ -60,6 +62,44 @@ def draw_channel(cfg: Config, n_episodes: int, n_followers: int) -> tuple[np.nda
     return broadcast, received, noise
 
 
+def memory_needed(cfg: Config) -> int:
+    """Bytes evaluate allocates at its peak: the largest chunk's record, the metric temporaries over it
+    (errors of every vehicle, follower copies, the pairwise distances of min_separation) and the saved time
+    series (about 46 float64 columns, held as a DataFrame and once more while Parquet encodes it)."""
+    ev, s = cfg.evaluate, cfg.scenario
+    S, T = len(ev.estimators), s.n_steps
+    N = cfg.formation.n_followers + 1
+    rows = S * min(ev.chunk_episodes or ev.episodes, ev.episodes)
+    metric_temps = rows * T * 8 * (N * 20 + (N - 1) * 30 + N * N * 4)
+    saved = S * min(ev.save_timeseries, ev.episodes) * N * T * 46 * 8 * 2
+    return record_bytes(rows, T, N) + metric_temps + saved
+
+
+def check_memory(cfg: Config, available: int | None) -> None:
+    """Refuse, before allocating, a run that cannot fit in the available memory."""
+    need = memory_needed(cfg)
+    if available is None or need <= available:
+        return
+    ev = cfg.evaluate
+    gib = 2.0**30
+    raise UserError(
+        f"evaluate needs about {need / gib:.3g} GiB ({len(ev.estimators)} estimators x "
+        f"{ev.chunk_episodes or ev.episodes} episodes per rollout x {cfg.scenario.n_steps} steps) but "
+        f"{available / gib:.3g} GiB is available: lower evaluate.chunk_episodes (episodes per rollout, now "
+        f"{ev.chunk_episodes}) and evaluate.save_timeseries (episodes whose time series is saved, now "
+        f"{ev.save_timeseries}), or shorten scenario.duration_s"
+    )
+
+
+def r_gru_floor(cfg: Config) -> np.ndarray:
+    """The floor of R_gru for this run: ``kalman.r_gru_floor`` plus the positioning-noise variance, so that a
+    prediction made from noisy packets is never trusted more than a packet (``(10,)``)."""
+    floor = expand_groups(cfg.kalman.r_gru_floor)
+    if cfg.channel.noise is not None:
+        floor = floor + expand_groups(cfg.channel.noise) ** 2
+    return floor
+
+
 def load_predictor_for(cfg: Config):
     """The trained GRU (torch imported here, only when a GRU estimator is requested)."""
     from uuvgrukf.predictor.checkpoint import load_predictor
@@ -70,10 +110,19 @@ def load_predictor_for(cfg: Config):
             f"channel.broadcast_period_s ({cfg.channel.broadcast_period_s}) for the GRU estimators"
         )
     predictor = load_predictor(cfg.paths.model, cfg.predictor)
-    # R_gru = the validation residuals floored with THIS run's kalman.r_gru_floor (MATH §7), so the floor can be
-    # changed or swept without retraining
-    floor = expand_groups(cfg.kalman.r_gru_floor)
-    return replace(predictor, r_gru=np.maximum(predictor.r_gru_raw, floor))
+    # R_gru = the validation residuals floored with THIS run's floor (MATH §7), so the floor can be changed or
+    # swept without retraining
+    return replace(predictor, r_gru=np.maximum(predictor.r_gru_raw, r_gru_floor(cfg)))
+
+
+def training_coverage(cfg: Config, predictor) -> list[str]:
+    """Where the scenario lies outside the GRU's training ranges, one line each (logged as warnings)."""
+    if predictor is None or not hasattr(predictor, "ranges"):  # no GRU, or a test double without a card
+        return []
+    lines = out_of_distribution(predictor.ranges, cfg, predictor.features)
+    for line in lines:
+        log.warning("warning: out of distribution: %s", line)
+    return lines
 
 
 def simulate(
@@ -173,13 +222,16 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
     """Simulate and write the four outputs of DESIGN §8 into ``out_dir`` (each written atomically).
 
     ``evaluate.chunk_episodes`` bounds memory: episodes run in chunks of that size (all estimators of a chunk in
-    one rollout); the results equal one big batch (batch invariance, same masks), up to the GRU's float32
-    rounding, which depends on how many histories one call predicts (~1e-9 relative).
+    one rollout); the results equal one big batch (batch invariance, same masks; the GRU predicts in float64,
+    so how many histories one call holds changes nothing beyond ~1e-15). A run that cannot fit in the available
+    memory is refused before anything is allocated.
     """
     start = time.perf_counter()
     info = info or RunInfo()
     ev = cfg.evaluate
+    check_memory(cfg, available_memory_bytes())
     predictor = load_predictor_for(cfg) if any(n in GRU_ESTIMATORS for n in ev.estimators) else None
+    ood = training_coverage(cfg, predictor)
     chunk = ev.chunk_episodes or ev.episodes
     tables, series = [], []
     for first in range(0, ev.episodes, chunk):
@@ -202,6 +254,9 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
         "features": cfg.predictor.features.value, "threads": info.threads, "wall_s": None,
         "overrides": list(info.overrides), "sweep": info.sweep,
         "r_gru": None if predictor is None else [float(v) for v in predictor.r_gru],
+        "r_gru_floor": None if predictor is None else [float(v) for v in r_gru_floor(cfg)],
+        "model_card": None if predictor is None else str(card_path(cfg.paths.model)),
+        "out_of_distribution": ood,
         "summary": summarise(table, names), "comparison": comparison_summary(table, names),
     }
     summary["wall_s"] = time.perf_counter() - start
