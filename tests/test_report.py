@@ -58,7 +58,19 @@ def work(tmp_path_factory) -> Path:
     assert sweep.returncode == 0, (out[-2000:], err[-3000:])
     for job in (0, 1):  # a parallel launcher runs each job with one thread (DESIGN §10)
         assert json.loads((cwd / f"sweep/{job}/summary.json").read_text())["threads"] == 1
+    # keys evaluate records (RunInfo, DESIGN §8); filled in here only where this evaluate does not write them yet
+    _patch_summary(cwd / "run", lambda s: s if s.get("model_card") else s | {"model_card": "data/models/gru.json"})
+    for job, rate in ((0, "0.1"), (1, "0.3")):
+        record = {"keys": ["channel.loss_rate"], "values": {"channel.loss_rate": rate}}
+        _patch_summary(cwd / "sweep" / str(job), lambda s, r=record: s if s.get("sweep") else s | {"sweep": r})
     return cwd
+
+
+def _patch_summary(run: Path, change) -> dict:
+    path = run / "summary.json"
+    summary = change(json.loads(path.read_text()))
+    path.write_text(json.dumps(summary))
+    return summary
 
 
 @pytest.fixture(scope="module")
@@ -98,9 +110,12 @@ def test_run_report_writes_every_table_and_figure(run_report_dir):
                    "realised loss rate", "bernoulli, loss rate 0.1"):
         assert needle in md, needle
     html = (out / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == len(RUN_FIGURES)
-    assert "src='figures/" not in html
-    assert not list(out.rglob("*.tmp"))  # atomic writes leave nothing behind
+    assert html.count('<img src="data:image/png;base64,') == len(RUN_FIGURES)  # self-contained
+    assert "figures/" not in html.split("<h2>Files</h2>")[0]
+    assert html.count("<table>") == 2 and "<th>estimator</th>" in html and "<td>gru_kf</td>" in html
+    assert "<h2>Paper claims (MATH §10)</h2>" in html and "<strong>agree</strong>" in html
+    assert not list(out.rglob("*.tmp")) and not list(out.rglob("*.partial"))  # nothing half-written left
+    assert not [p.name for p in out.parent.iterdir() if p.name.startswith(".report")]
 
 
 def test_comparison_csv_matches_the_run_metrics(work, run_report_dir):
@@ -115,10 +130,39 @@ def test_comparison_csv_matches_the_run_metrics(work, run_report_dir):
         assert table.loc[est, "position_rmse_m_mean"] == pytest.approx(rmse3, rel=1e-12)
         jit = worst_follower(metrics, est, "jitter_max", ("x", "y", "z")).mean()
         assert table.loc[est, "position_jitter_max_m_mean"] == pytest.approx(jit, rel=1e-12)
-        for metric in mf.FOLLOWER_METRICS:  # same reduction as evaluate's summary.json
-            if summary["summary"][est][metric] is not None:  # None: ideal's loss rate (no link)
-                assert table.loc[est, f"{metric}_mean"] == pytest.approx(summary["summary"][est][metric]["mean"])
+        assert table.loc[est, "min_separation_m_mean"] == pytest.approx(  # as evaluate's per-quantity summary
+            summary["summary"][est]["min_separation_m"]["mean"])
+        if est != "ideal":
+            assert table.loc[est, "realised_loss_rate_mean"] == pytest.approx(
+                summary["summary"][est]["realised_loss_rate"]["mean"])
     assert table["max_position_error_m_n"].eq(2).all()
+    # ideal never uses the link: no loss rate, in the CSV (empty), summary.json (null) and the document ("–")
+    assert table.loc["ideal", [c for c in table.columns if c.startswith("realised_loss_rate")]].isna().all()
+    assert summary["summary"]["ideal"]["realised_loss_rate"] is None
+    assert summary["comparison"]["ideal"]["realised_loss_rate"] is None
+    md = (run_report_dir / "report.md").read_text()
+    ideal_row = next(ln for ln in md.splitlines() if ln.startswith("| ideal |"))
+    kf_row = next(ln for ln in md.splitlines() if ln.startswith("| kf |"))
+    assert ideal_row.endswith("| – |") and not kf_row.endswith("| – |")
+    assert f"**realised loss rate** {kf_row.split(' | ')[-1][:-2]} (mean over followers" in md
+
+
+def test_the_comparison_is_read_from_summary_json(work, run_report_dir, tmp_path):
+    """report shows evaluate's recorded comparison; a summary without one gets the same reduction applied."""
+    run = _copy_results(work, tmp_path / "recorded", timeseries=False)
+    summary = _patch_summary(run, lambda s: s)
+    summary["comparison"]["kf"]["max_position_error_m"] |= {"mean": 123.0, "ci95": [120.0, 126.0]}
+    (run / "summary.json").write_text(json.dumps(summary))
+    run_report([run], None)
+    table = pd.read_csv(run / "report" / "tables" / "comparison.csv").set_index("estimator")
+    assert table.loc["kf", ["max_position_error_m_mean", "max_position_error_m_ci_high"]].tolist() == [123.0, 126.0]
+    assert "| kf | 123 [120, 126] |" in (run / "report" / "report.md").read_text()
+
+    old = _copy_results(work, tmp_path / "older", timeseries=False)
+    _patch_summary(old, lambda s: {k: v for k, v in s.items() if k != "comparison"})
+    run_report([old], None)
+    computed = pd.read_csv(old / "report" / "tables" / "comparison.csv")
+    pd.testing.assert_frame_equal(computed, pd.read_csv(work / "run" / "report" / "tables" / "comparison.csv"))
 
 
 def test_claims_csv_matches_the_run_metrics(work, run_report_dir):
@@ -202,10 +246,13 @@ def test_a_run_without_timeseries_skips_the_figures(work, tmp_path):
     assert (tmp_path / "out" / "tables" / "claims.csv").is_file()
 
 
-def _copy_results(work: Path, dest: Path) -> Path:
-    dest.mkdir()
-    for name in ("summary.json", "config.yaml", "metrics.parquet"):
+def _copy_results(work: Path, dest: Path, timeseries: bool | None = None) -> Path:
+    """The run's results in ``dest``; ``timeseries``: None leaves it out, False saves none (no figures)."""
+    dest.mkdir(parents=True)
+    for name in ("summary.json", "config.yaml", "metrics.parquet") + (("timeseries.parquet",) if timeseries else ()):
         shutil.copy(work / "run" / name, dest / name)
+    if timeseries is False:
+        pd.DataFrame({c: [] for c in ("episode", "estimator", "vehicle", "t")}).to_parquet(dest / "timeseries.parquet")
     return dest
 
 
@@ -252,3 +299,119 @@ def test_bad_input_in_process_raises_user_error(work, tmp_path):
     (d / "metrics.parquet").write_bytes((d / "metrics.parquet").read_bytes()[:200])
     with pytest.raises(UserError, match="not a readable Parquet"):
         run_report([d], None)
+
+
+def test_out_of_distribution_notes_are_a_warning_at_the_top(work, tmp_path):
+    run = _copy_results(work, tmp_path / "ood", timeseries=False)
+    notes = ["scenario.radius 200.0 m is outside the training range [20.0, 100.0] m",
+             "scenario.yaw_rate 0.2 rad/s is outside the training range [0.02, 0.1] rad/s"]
+    _patch_summary(run, lambda s: s | {"out_of_distribution": notes})
+    md = run_report([run], None).read_text()
+    top = md.split("\n# ")[0]  # everything before the title
+    assert top.startswith("> **Warning: this run is out of the distribution the GRU was trained on**")
+    assert all(f"> - {n}" in top for n in notes)
+    html = (run / "report" / "report.html").read_text()
+    assert html.index("<blockquote>") < html.index("<h1>")
+
+    quiet = _copy_results(work, tmp_path / "in_range", timeseries=False)
+    _patch_summary(quiet, lambda s: s | {"out_of_distribution": []})
+    assert run_report([quiet], None).read_text().startswith("# uuvgrukf report")
+
+
+def test_the_model_card_is_the_one_the_run_recorded(work, tmp_path):
+    """No search: a card beside the run or in its parents is not used unless summary.json names it."""
+    card = json.loads((work / "data" / "models" / "gru.json").read_text())
+    run = _copy_results(work, tmp_path / "runs" / "a", timeseries=False)
+    (tmp_path / "runs" / "gru.json").write_text(json.dumps(card))  # where the old report would have looked
+    (run / "gru.json").write_text(json.dumps(card))
+
+    def row19(model_card):
+        _patch_summary(run, lambda s: s | {"model_card": model_card})
+        run_report([run], None)
+        claims = pd.read_csv(run / "report" / "tables" / "claims.csv", dtype={"row": str}).set_index("row")
+        return claims.loc["19"]
+
+    for missing, needle in ((None, "no model card recorded"), (str(tmp_path / "moved.json"), "is not available")):
+        row = row19(missing)
+        assert row["verdict"] == "not measured" and needle in row["note"], row.to_dict()
+    other = dict(card, train=dict(card["train"], epochs=5, batch_size=16))  # the paper's schedule
+    (tmp_path / "paper_card.json").write_text(json.dumps(other))
+    row = row19(str(tmp_path / "paper_card.json"))
+    assert row["verdict"] == "agree" and "epochs 5" in row["value"] and "paper_card.json" in row["metric"]
+
+
+def _sweep_copy(work: Path, dest: Path, change) -> Path:
+    sweep = shutil.copytree(work / "sweep", dest, ignore=shutil.ignore_patterns("report"))
+    for job in (0, 1):
+        _patch_summary(sweep / str(job), lambda s, j=job: change(j, s))
+    return sweep
+
+
+def test_the_swept_key_is_the_one_the_jobs_recorded(work, tmp_path):
+    """The sweep record wins over what the overrides suggest (job 1 also sets the seed, outside the sweep)."""
+    def change(job, s):
+        return s | {"overrides": [*s["overrides"], "seed=5"]} if job == 1 else s
+
+    sweep = _sweep_copy(work, tmp_path / "recorded", change)
+    md = run_report([sweep], None).read_text()
+    assert "swept parameter channel.loss_rate (from the jobs' sweep records)" in md
+    table = pd.read_csv(sweep / "report" / "tables" / "comparison_by_job.csv")
+    assert sorted(table["channel.loss_rate"].unique()) == [0.1, 0.3] and "seed" not in table.columns
+
+    plain = _sweep_copy(work, tmp_path / "plain", lambda job, s: change(job, s) | {"sweep": None})
+    md = run_report([plain], None).read_text()
+    assert "several parameters vary (channel.loss_rate, seed, from the runs' overrides); x axis " \
+           "channel.loss_rate" in md
+    table = pd.read_csv(plain / "report" / "tables" / "comparison_by_job.csv")
+    assert sorted(table["seed"].unique()) == [0, 5]
+
+
+def test_plain_runs_given_together_are_compared_by_their_overrides(work, tmp_path):
+    sweep = _sweep_copy(work, tmp_path / "runs", lambda job, s: s | {"sweep": None})
+    proc = run_cli("report", str(sweep / "0"), str(sweep / "1"), "--out", str(tmp_path / "both"), cwd=tmp_path)
+    _ok(proc)
+    md = (tmp_path / "both" / "report.md").read_text()
+    assert "swept parameter channel.loss_rate (from the runs' overrides)" in md
+    assert {p.name for p in (tmp_path / "both" / "figures").iterdir()} == SWEEP_FIGURES
+
+
+def test_an_unreadable_timeseries_leaves_no_report_behind(work, tmp_path):
+    """Issue 8 item 2: one error line, exit 2, and neither a report directory nor a temporary one."""
+    run = _copy_results(work, tmp_path / "truncated", timeseries=True)
+    ts = run / "timeseries.parquet"
+    ts.write_bytes(ts.read_bytes()[: ts.stat().st_size // 2])
+    before = sorted(p.name for p in run.iterdir())
+    assert_user_error(run_cli("report", str(run), cwd=tmp_path), "timeseries.parquet", "not a readable Parquet")
+    assert sorted(p.name for p in run.iterdir()) == before  # no report/, no .report.*.partial
+
+
+def test_a_failure_while_building_leaves_the_previous_report_untouched(work, tmp_path, monkeypatch):
+    from uuvgrukf.report import figures
+
+    run = _copy_results(work, tmp_path / "again", timeseries=True)
+    first = run_report([run], None)
+    previous = {p.relative_to(run): p.read_bytes() for p in (run / "report").rglob("*") if p.is_file()}
+
+    def broken(path, *args, **kwargs):
+        path.write_bytes(b"half a figure")
+        raise UserError("disk full (simulated)")
+
+    monkeypatch.setattr(figures, "leader_estimate", broken)
+    with pytest.raises(UserError, match="disk full"):
+        run_report([run], None)
+    assert {p.relative_to(run): p.read_bytes() for p in (run / "report").rglob("*") if p.is_file()} == previous
+    assert sorted(p.name for p in run.iterdir() if p.name.startswith(".")) == []
+    monkeypatch.undo()
+    assert run_report([run], None) == first  # a later report replaces the old one whole
+    assert sorted(p.name for p in run.iterdir() if p.name.startswith(".")) == []
+
+
+def test_the_report_never_replaces_results_or_foreign_files(work, tmp_path):
+    run = _copy_results(work, tmp_path / "precious", timeseries=False)
+    with pytest.raises(UserError, match="would replace the results"):
+        run_report([run], run)
+    (tmp_path / "notes").mkdir()
+    (tmp_path / "notes" / "todo.txt").write_text("keep me\n")
+    assert_user_error(run_cli("report", str(run), "--out", str(tmp_path / "notes"), cwd=tmp_path),
+                      "not a report directory")
+    assert (tmp_path / "notes" / "todo.txt").read_text() == "keep me\n"

@@ -1,0 +1,147 @@
+"""The single-run report: how the run was made, the paper claims, the estimator comparison, the figures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from uuvgrukf import __version__
+from uuvgrukf.analysis.metrics import QUANTITIES
+from uuvgrukf.analysis.stats import LINK_FREE
+from uuvgrukf.config import GRU_ESTIMATORS
+from uuvgrukf.report import claims as C
+from uuvgrukf.report import figure_data, output, tables
+from uuvgrukf.report.document import Doc, fmt, fmt_stats
+from uuvgrukf.report.load import Job, Run, read_model_card, read_timeseries
+
+OOD_TITLE = "Warning: this run is out of the distribution the GRU was trained on"
+
+
+def out_of_distribution(doc: Doc, jobs: list[Job]) -> None:
+    """The run's out-of-distribution notes, as a warning block (nothing when every job is in range)."""
+    notes = [(j, n) for j in jobs if isinstance(j, Run) for n in j.out_of_distribution]
+    if notes:
+        several = len({id(j) for j, _ in notes}) > 1
+        doc.warning(OOD_TITLE, [f"{j.path}: {n}" if several else n for j, n in notes])
+
+
+def rgru_text(card: dict | None, summary: dict) -> str:
+    """R_gru as the run used it (summary.json), else as the model card stored it."""
+    used = summary.get("r_gru")
+    if used:
+        values, source = used, "floored with this run's kalman.r_gru_floor; as used by the run"
+    elif card is not None and card.get("r_gru"):
+        values, source = card["r_gru"], "floored; from the model card"
+    else:
+        return "not known (no GRU estimator in the run and no model card recorded)"
+    units = ["m²"] * 3 + ["rad²"] * 2 + ["(m/s)²"] * 3 + ["(rad/s)²"] * 2
+    parts = [f"{q} {fmt(v)} {u}" for q, v, u in zip(QUANTITIES, values, units, strict=False)]
+    return "diag(" + ", ".join(parts) + f") ({source})"
+
+
+def _channel_text(ch: dict) -> str:
+    kind = ch.get("kind")
+    if kind == "none":
+        return "none (every broadcast received)"
+    s = f"{kind}, loss rate {ch.get('loss_rate')} per packet and follower link"
+    if kind == "gilbert_elliott":
+        s += f", mean burst {ch.get('mean_burst')} packets"
+    s += f", broadcast every {ch.get('broadcast_period_s')} s"
+    if ch.get("noise"):
+        s += f", positioning noise std {ch.get('noise')}"
+    return s
+
+
+def _deviations(run: Run) -> list[str]:
+    """Where this run's scenario differs from the paper's §5 set-up (the claims are about that set-up)."""
+    cfg, out = run.config, []
+    dur = (cfg.get("scenario") or {}).get("duration_s")
+    if dur is not None and abs(dur - 1500) > 1e-9:
+        out.append(f"duration {dur} s (paper 1500 s)")
+    ch = cfg.get("channel") or {}
+    if ch.get("kind") != "bernoulli" or abs(float(ch.get("loss_rate", 0.1)) - 0.1) > 1e-12:
+        out.append(f"channel {ch.get('kind')} at loss rate {ch.get('loss_rate')} (paper: Bernoulli 10 %)")
+    if abs(float(ch.get("broadcast_period_s", 4.0)) - 4.0) > 1e-12:
+        out.append(f"broadcast period {ch.get('broadcast_period_s')} s (paper 4 s)")
+    if ch.get("noise"):
+        out.append("positioning noise on the broadcast (paper: none stated)")
+    t0 = cfg["metrics"].get("t0_s")
+    if t0 is not None and abs(t0 - 100) > 1e-9:
+        out.append(f"metrics after t0 = {t0} s (default 100 s)")
+    return out
+
+
+def _loss_text(run: Run, comparison: dict) -> str:
+    """The realised loss rate of the first estimator that uses the link (the masks are shared by all)."""
+    users = [e for e in run.estimators if e not in LINK_FREE]
+    if not users:
+        return "– (only estimators that never use the link)"
+    return f"{fmt_stats(comparison[users[0]]['realised_loss_rate'])} (mean over followers, 95 % interval over episodes)"
+
+
+def _header(doc: Doc, run: Run, comparison: dict, card: dict | None, card_where: str) -> None:
+    s, cfg, m = run.summary, run.config, run.config["metrics"]
+    gru_used = bool(set(GRU_ESTIMATORS) & set(run.estimators))
+    doc.ul([
+        f"results of uuvgrukf {s.get('version')} (report by {__version__}), seed {s.get('seed')}, "
+        f"**{s.get('episodes')} episodes** (Monte Carlo loss realisations), {s.get('steps')} steps of "
+        f"dt = {s.get('dt')} s ({(cfg.get('scenario') or {}).get('duration_s')} s)",
+        f"estimators: {', '.join(run.estimators)}",
+        f"overrides: {' '.join(f'`{o}`' for o in run.overrides) or 'none'}",
+        f"channel: {_channel_text(s.get('channel') or cfg.get('channel') or {})}; "
+        f"**realised loss rate** {_loss_text(run, comparison)}",
+        f"KF transition: `{s.get('transition')}`; GRU features: `{s.get('features')}`",
+        f"R_gru: {rgru_text(card, s)}" + (f" — `{card_where}`" if card else f" — {card_where}")
+        + ("" if gru_used else " (not used: no GRU estimator in this run)"),
+        f"metrics (DESIGN §9): after t0 = {m.get('t0_s')} s; settling bands position {m.get('band_position')} m "
+        f"(ideal) / {m.get('band_position_loss')} m (with loss), angle {m.get('band_angle')} rad, speed "
+        f"{m.get('band_speed')} m/s, rate {m.get('band_rate')} rad/s",
+    ])
+    dev = _deviations(run)
+    if dev:
+        doc.p("**This run differs from the paper's set-up:** " + "; ".join(dev) + ". The verdicts below "
+              "compare anyway; read them with that in mind.")
+
+
+def report_run(run: Run, target: Path) -> Path:
+    """Write the single-run report of ``run`` into ``target``; returns the path of ``report.md``."""
+    card, card_where = read_model_card(run)
+    comparison = run.comparison()
+    plots, skipped = figure_data.run_plots(read_timeseries(run), run.config.get("channel") or {})
+    title = f"uuvgrukf report: {run.path}"
+    with output.building(target, [run.path]) as outs:
+        doc = Doc()
+        out_of_distribution(doc, [run])
+        doc.h(1, title)
+        _header(doc, run, comparison, card, card_where)
+
+        m = run.config["metrics"]
+        doc.h(2, "Paper claims (MATH §10)")
+        doc.p(f"Per episode the worst follower, then the mean and 95 % interval over episodes. Verdicts: a bound "
+              f"(< or ≤) agrees when every episode meets it (the worst episode is shown); a value agrees when the "
+              f"mean is within ±{100 * C.REL_TOL:.0f} % of the paper's; rows marked * are measurable proxies for "
+              f"qualitative claims. Rows 7, 8 (set-up) and the rest of 14 and 18 are qualitative: see the figures.")
+        results = C.claims(run, card, card_where)
+        claims = tables.claims_table(results)
+        outs.table(claims)
+        doc.table(claims)
+        doc.p(", ".join(f"{n} {v}" for v, n in C.verdict_counts(results).items()) + ".")
+
+        doc.h(2, "Estimator comparison")
+        table = tables.comparison_table(comparison)
+        outs.table(table)
+        doc.table(table)
+        doc.p(f"Mean [95 % interval] over {run.summary.get('episodes')} episodes of the worst follower (max over "
+              f"x, y, z; RMSE and jitter RMS as the 3-D norm of the per-axis values). The position settling band "
+              f"is {m.get('band_position')} m for ideal and {m.get('band_position_loss')} m for the others; "
+              f"\"never\" counts episodes still outside the band at the end; the loss rate is \"–\" for "
+              f"{', '.join(LINK_FREE)}, which never uses the link.")
+
+        doc.h(2, "Figures")
+        for plot in plots:
+            doc.img(outs.figure(plot), plot.caption)
+        if skipped:
+            doc.p("Skipped: " + "; ".join(skipped) + ".")
+        doc.h(2, "Files")
+        doc.ul([f"`{p}`" for p in sorted(outs.written)])
+        outs.write_document(doc, title)
+    return target / "report.md"

@@ -1,0 +1,135 @@
+"""The report's tables, each built once: a frame for ``tables/<name>.csv`` and the Markdown view of its rows.
+
+CSV columns of a statistic ``<prefix>``: ``_mean, _ci_low, _ci_high, _n, _n_nan, _worst`` (empty where the
+statistic does not apply, e.g. ideal's loss rate: ideal never uses the link).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+
+import pandas as pd
+
+from uuvgrukf.analysis.stats import COMPARISON, EpisodeStats
+from uuvgrukf.report.claims import TRAINING, ClaimResult
+from uuvgrukf.report.document import fmt, fmt_stats
+
+Cell = Callable[[Mapping], str]  # one Markdown cell from one row of a table's frame
+STAT_FIELDS = ("mean", "ci_low", "ci_high", "n", "n_nan", "worst")
+PAPER_TRAINING = "5 epochs, clip 1, lr 0.001, ×0.1 every 2 epochs, batch 16"
+
+
+@dataclass(frozen=True)
+class Table:
+    """One table from one source: ``frame`` goes to ``tables/<name>.csv`` as is (no CSV when ``name`` is None);
+    ``columns`` (Markdown header, cell) render its rows for the document."""
+
+    name: str | None
+    frame: pd.DataFrame
+    columns: Sequence[tuple[str, Cell]]
+
+    def headers(self) -> list[str]:
+        return [h for h, _ in self.columns]
+
+    def markdown_rows(self) -> list[list[str]]:
+        return [[cell(row) for _, cell in self.columns] for row in self.frame.to_dict("records")]
+
+
+def text(column: str) -> Cell:
+    return lambda row: "" if _missing(row[column]) else str(row[column])
+
+
+def _missing(v: object) -> bool:
+    return v is None or v is pd.NA or (isinstance(v, float) and math.isnan(v))
+
+
+def stats_columns(prefix: str, s: EpisodeStats | None) -> dict[str, object]:
+    if s is None:
+        return {f"{prefix}_{f}": pd.NA if f in ("n", "n_nan") else math.nan for f in STAT_FIELDS}
+    values = (s.mean, s.ci95[0], s.ci95[1], s.n, s.n_nan, s.worst)
+    return {f"{prefix}_{f}": v for f, v in zip(STAT_FIELDS, values, strict=True)}
+
+
+def stats_cell(prefix: str) -> Cell:
+    """The Markdown cell of the statistic that :func:`stats_columns` stored under ``prefix``."""
+    def cell(row: Mapping) -> str:
+        if _missing(row[f"{prefix}_n"]):
+            return "–"
+        return fmt_stats(EpisodeStats(row[f"{prefix}_mean"], (row[f"{prefix}_ci_low"], row[f"{prefix}_ci_high"]),
+                                      row[f"{prefix}_worst"], int(row[f"{prefix}_n"]), int(row[f"{prefix}_n_nan"])))
+    return cell
+
+
+def _counts_as_int(frame: pd.DataFrame) -> pd.DataFrame:
+    """Integer counts stay integers in the CSV (``2``, not ``2.0``), with an empty cell where missing."""
+    counts = [c for c in frame.columns if c.endswith(("_n", "_n_nan"))]
+    return frame.astype({c: "Int64" for c in counts})
+
+
+def with_columns(frame: pd.DataFrame, values: Mapping[str, object]) -> pd.DataFrame:
+    """``frame`` with the constant columns ``values`` in front (e.g. the job a sweep row comes from)."""
+    front = pd.DataFrame({k: [v] * len(frame) for k, v in values.items()}, index=frame.index)
+    return pd.concat([front, frame], axis=1)
+
+
+COMPARISON_CELLS: list[tuple[str, Cell]] = [(c.title, stats_cell(c.name)) for c in COMPARISON]
+
+
+def comparison_frame(table: Mapping[str, Mapping[str, EpisodeStats | None]]) -> pd.DataFrame:
+    """One row per estimator, the :data:`stats.COMPARISON` columns (from summary.json's ``comparison``)."""
+    rows = [{"estimator": est} | {k: v for c in COMPARISON for k, v in stats_columns(c.name, cols[c.name]).items()}
+            for est, cols in table.items()]
+    return _counts_as_int(pd.DataFrame(rows))
+
+
+def comparison_table(table: Mapping[str, Mapping[str, EpisodeStats | None]]) -> Table:
+    return Table("comparison", comparison_frame(table), [("estimator", text("estimator")), *COMPARISON_CELLS])
+
+
+def paper_text(r: ClaimResult) -> str:
+    c = r.claim
+    if c is TRAINING:
+        return PAPER_TRAINING
+    if c.relation == "paired":
+        return f"{c.estimator} < {c.other} (qualitative)"
+    return f"{c.relation} {fmt(c.value)} {c.unit}".replace("≈ ", "")
+
+
+def value_text(r: ClaimResult) -> str:
+    if r.settings is not None:
+        g = r.settings
+        return (f"epochs {g['epochs']}, clip {g['clip']}, lr {g['lr']}, ×{g['lr_gamma']} every {g['lr_step']} "
+                f"epochs, batch {g['batch_size']}")
+    if r.claim.relation == "paired" and r.stat is not None:
+        return f"ratio {r.claim.estimator}/{r.claim.other} {fmt_stats(r.stat)}"
+    return fmt_stats(r.stat)
+
+
+def claims_frame(results: Sequence[ClaimResult]) -> pd.DataFrame:
+    rows = []
+    for r in results:
+        s = r.stat
+        rows.append({
+            "row": r.claim.row, "claim": r.claim.claim, "paper": paper_text(r), "relation": r.claim.relation,
+            "paper_value": r.claim.value, "unit": r.claim.unit,
+            "estimator": "" if r.claim is TRAINING else r.claim.estimator, "metric": r.how,
+            "mean": s.mean if s else math.nan, "ci_low": s.ci95[0] if s else math.nan,
+            "ci_high": s.ci95[1] if s else math.nan, "worst_episode": s.worst if s else math.nan,
+            "n": s.n if s else 0, "n_total": s.n_total if s else 0,
+            "value": value_text(r), "verdict": r.verdict, "note": r.note,
+        })
+    return pd.DataFrame(rows)
+
+
+def claims_table(results: Sequence[ClaimResult]) -> Table:
+    def worst(row: Mapping) -> str:
+        return "–" if row["relation"] == "paired" else fmt(row["worst_episode"])
+
+    return Table("claims", claims_frame(results), [
+        ("#", text("row")), ("claim", text("claim")), ("paper", text("paper")),
+        ("this run: mean [95 % CI]", text("value")), ("worst episode", worst),
+        ("estimator · metric", text("metric")), ("verdict", lambda row: f"**{row['verdict']}**"),
+        ("note", text("note")),
+    ])
