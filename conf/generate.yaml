@@ -1,31 +1,12 @@
-# Primary config of `uuvgrukf generate`. Every stage composes the same groups, so a run's config is complete.
+# Primary config of `uuvgrukf generate`: the shared base (conf/base.yaml) plus the job name and where Hydra keeps its logs.
 defaults:
-  - scenario: paper
-  - formation: triangle
-  - plant: fl
-  - current: paper
-  - controller: bsmc_rbf
-  - channel: bernoulli
-  - kalman: variant_b
-  - predictor: default
-  - train: paper
-  - generate: default
-  - metrics: default
-  - evaluate: default
-  - paths: default
+  - base
   - _self_
-  - optional experiment: null
-  - optional debug: null
-
-seed: 0
-threads: null  # torch/BLAS threads; null = all cores for one run, 1 per job under a parallel launcher
 
 hydra:
   run:
     dir: data/logs/generate/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
     dir: data/logs/generate-multirun/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${hydra.job.num}
   job:
     name: generate
-    chdir: false

@@ -1,6 +1,7 @@
 """The real CLI end to end on debug=tiny, and bad input: one-line ``error:``, exit 2, nothing written."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -34,6 +35,26 @@ def test_help_is_instant_and_imports_no_heavy_module():
     assert out.strip().splitlines()[-1] == "[]"
     for name in ("generate", "train", "evaluate"):
         assert name in out
+
+
+def test_version():
+    from uuvgrukf import __version__
+
+    proc = subprocess.run([sys.executable, "-c", "from uuvgrukf.cli import main; main()", "--version"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stdout.strip() == f"uuvgrukf {__version__}", proc
+
+
+def test_help_gives_each_command_one_line_and_explains_overrides_once(tmp_path):
+    out = run_cli("--help", cwd=tmp_path).stdout
+    commands = [ln for ln in out.splitlines() if re.match(r"^\W*(generate|train|evaluate|report)\s{2,}\S", ln)]
+    assert [ln.split()[1] for ln in commands] == ["generate", "train", "evaluate", "report"], out
+    panel = out[out.index(commands[0]):]
+    assert panel.splitlines()[4].startswith("╰"), out  # no command's text continues on a second line
+    for needle in ("KEY=VALUE", "-m sweeps", "--cfg job", "debug=tiny"):
+        assert out.count(needle) == 1, (needle, out)
+    stage = run_cli("evaluate", "--help", cwd=tmp_path).stdout
+    assert "[KEY=VALUE]..." in stage and "uuvgrukf --help" in stage and "debug=tiny" not in stage
 
 
 def test_pipeline_outputs(pipeline):
@@ -97,6 +118,9 @@ def test_cfg_job_prints_the_config(pipeline):
         ("evaluate", "channel.broadcast_period_s=4.05", "integer multiple"),
         ("evaluate", "channel.kind=carrier_pigeon", "channel.kind"),
         ("evaluate", "channel.los_rate=0.2", "channel.los_rate"),
+        ("evaluate", "channel=carrier_pigeon", "available options in 'channel': bernoulli, gilbert_elliott"),
+        ("evaluate", "experiment=papr", "experiment/papr"),
+        ("evaluate", "channel.loss_rate=0,0.1", "add --multirun"),
         ("train", "train.epochs=0", "train.epochs"),
         ("evaluate", "controller.h=1e6", "non-finite state in episode 0"),
         ("evaluate", "scenario.followers_init=[[nan,0,0,0,0,1],[0,0,0,0,0,1]]", "expected a finite number"),
@@ -156,3 +180,64 @@ def test_chunked_evaluation_gives_the_same_results(pipeline):
         # equal up to the GRU's float32 arithmetic, whose rounding depends on the batch size (~1e-9 relative)
         pd.testing.assert_frame_equal(a, b, check_exact=False, rtol=1e-6, atol=1e-10)
     assert sorted(pd.read_parquet(pipeline / "chunks" / "timeseries.parquet")["episode"].unique()) == [0, 1, 2]
+
+
+def _run_dirs(cwd):
+    return sorted(str(p.relative_to(cwd)) for p in (cwd / "data").glob("*/*/*") if p.is_dir())
+
+
+@pytest.mark.parametrize(
+    ("stage", "args"),
+    [
+        ("generate", ["seed=-1", "paths.dataset=bad/leader.parquet"]),
+        ("train", ["seed=-1", "paths.model=bad/gru.pt"]),
+        # beyond memory: numpy's MemoryError, or evaluate's own estimate
+        ("evaluate", ["scenario.duration_s=1e13", "metrics.t0_s=20"]),
+    ],
+)
+def test_a_failing_run_is_one_line_and_leaves_no_run_directory(pipeline, stage, args):
+    before = _run_dirs(pipeline)
+    assert_user_error(run_cli(stage, "debug=tiny", *args, cwd=pipeline))
+    assert _run_dirs(pipeline) == before and not (pipeline / "bad").exists()
+
+
+@pytest.mark.parametrize(
+    ("exc", "line"),
+    [
+        ("RuntimeError('boom')", "error: RuntimeError: boom"),  # a bug: the type says what happened
+        ("KeyError('x')", "error: KeyError: 'x'"),
+        ("MemoryError('Unable to allocate 728. TiB')", "error: out of memory: Unable to allocate 728. TiB"),
+        ("OSError(28, 'No space left on device', 'data/x')", "error: [Errno 28] No space left on device: 'data/x'"),
+    ],
+)
+def test_any_exception_is_one_line_and_removes_the_directories_the_run_made(tmp_path, exc, line):
+    code = ("import sys, uuvgrukf.stages.generate as g\n"
+            "def boom(cfg):\n"
+            "    open('new/deep/run/partial.txt', 'w').write('half')\n"
+            f"    raise {exc}\n"
+            "g.run_generate = boom\n"
+            "from uuvgrukf.cli import main\nmain()")
+    proc = subprocess.run([sys.executable, "-c", code, "generate", "debug=tiny", "hydra.run.dir=new/deep/run"],
+                          cwd=tmp_path, capture_output=True, text=True)
+    assert_user_error(proc)
+    assert proc.stderr.strip() == line
+    assert list(tmp_path.iterdir()) == []  # the run directory and the parents it made
+
+
+def test_a_directory_that_existed_is_never_removed(pipeline, tmp_path):
+    keep = tmp_path / "keep"
+    keep.mkdir()
+    (keep / "notes.txt").write_text("mine")
+    assert_user_error(run_cli("evaluate", "debug=tiny", "channel.loss_rate=1.5", f"hydra.run.dir={keep}",
+                              cwd=pipeline), "channel.loss_rate")
+    assert sorted(p.name for p in keep.iterdir()) == ["notes.txt"]  # Hydra's .hydra/ and log were new: gone
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert_user_error(run_cli("generate", "debug=tiny", "generate.episodes=0", "hydra.run.dir=.", cwd=empty),
+                      "generate.episodes")
+    assert empty.is_dir() and list(empty.iterdir()) == []
+    (keep / ".hydra").mkdir()  # a rerun into an earlier run's directory keeps that run's record
+    (keep / ".hydra" / "config.yaml").write_text("seed: 0\n")
+    assert_user_error(run_cli("evaluate", "debug=tiny", "channel.loss_rate=1.5", f"hydra.run.dir={keep}",
+                              cwd=pipeline))
+    assert (keep / ".hydra" / "config.yaml").exists() and (keep / "notes.txt").exists()

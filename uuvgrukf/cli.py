@@ -1,8 +1,8 @@
-"""The ``uuvgrukf`` command line: thin Typer commands over Hydra apps (DESIGN §10).
+"""The ``uuvgrukf`` command line: thin Typer commands over :mod:`uuvgrukf.tasks` and :mod:`uuvgrukf.api` (DESIGN §10).
 
-``uuvgrukf --help`` imports neither Hydra nor torch nor filterpy; each stage command imports its machinery
-only when it runs. Trailing arguments of ``generate``, ``train`` and ``evaluate`` are Hydra overrides
-(``KEY=VALUE``), ``-m`` sweeps, ``--cfg job`` prints the composed config.
+``uuvgrukf --help`` imports neither Hydra nor torch nor pandas; each command imports its machinery only when it
+runs. Trailing arguments of ``generate``, ``train`` and ``evaluate`` are Hydra overrides (``KEY=VALUE``), ``-m``
+sweeps, ``--cfg job`` prints the composed config; the top-level help explains them once, in its epilog.
 """
 
 from __future__ import annotations
@@ -13,20 +13,45 @@ from typing import Annotated
 
 import typer
 
-HYDRA_ARGS = {"allow_extra_args": True, "ignore_unknown_options": True}
 OVERRIDES_HELP = (
-    "Trailing arguments are Hydra overrides: KEY=VALUE (e.g. seed=3 scenario.duration_s=300), "
-    "debug=tiny for a seconds-long run, -m to sweep (channel.loss_rate=0,0.1,0.2), "
-    "hydra/launcher=joblib to run jobs in parallel, --cfg job to print the config."
+    "generate, train and evaluate take Hydra overrides after the command: KEY=VALUE sets a config value "
+    "(seed=3 scenario.duration_s=300), GROUP=OPTION picks a preset (channel=gilbert_elliott, experiment=paper), "
+    "debug=tiny makes any stage take seconds. -m sweeps every combination of comma-separated values "
+    "(evaluate -m channel.loss_rate=0,0.1,0.2; hydra/launcher=joblib runs the jobs in parallel), "
+    "--cfg job prints the composed config instead of running.\n\n"
+    "Bad input is one 'error: ...' line on stderr and exit status 2. "
+    "From Python: uuvgrukf.api (generate, train, evaluate, report, load_run)."
 )
+STAGE = {
+    "context_settings": {"allow_extra_args": True, "ignore_unknown_options": True},
+    "options_metavar": "[-m] [--cfg job] [KEY=VALUE]...",
+    "epilog": "KEY=VALUE overrides, -m and --cfg job: see uuvgrukf --help.",
+}
 
 app = typer.Typer(
     name="uuvgrukf",
     help="Multi-UUV formation under acoustic packet loss: generate -> train -> evaluate -> report.",
+    epilog=OVERRIDES_HELP,
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        from uuvgrukf import __version__
+
+        print(f"uuvgrukf {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[bool, typer.Option("--version", help="Print the version and exit.", is_eager=True,
+                                          callback=_print_version)] = False,
+) -> None:
+    pass
 
 
 def _stage(stage: str, ctx: typer.Context) -> None:
@@ -35,20 +60,21 @@ def _stage(stage: str, ctx: typer.Context) -> None:
     raise typer.Exit(run_stage(stage, list(ctx.args)))
 
 
-@app.command(context_settings=HYDRA_ARGS, help=f"Simulate leader spiral dives to Parquet. {OVERRIDES_HELP}")
+@app.command(**STAGE)
 def generate(ctx: typer.Context) -> None:
+    """Simulate leader spiral dives to a Parquet dataset."""
     _stage("generate", ctx)
 
 
-@app.command(context_settings=HYDRA_ARGS,
-             help=f"Train the GRU leader-state predictor with the paper's schedule. {OVERRIDES_HELP}")
+@app.command(**STAGE)
 def train(ctx: typer.Context) -> None:
+    """Train the GRU leader-state predictor (the paper's schedule)."""
     _stage("train", ctx)
 
 
-@app.command(context_settings=HYDRA_ARGS,
-             help=f"Run the formation under packet loss for every estimator (Monte Carlo). {OVERRIDES_HELP}")
+@app.command(**STAGE)
 def evaluate(ctx: typer.Context) -> None:
+    """Fly the formation under packet loss with every estimator."""
     _stage("evaluate", ctx)
 
 
@@ -62,9 +88,9 @@ def report(
     out: Annotated[Path | None, typer.Option(
         "--out", help="Report directory (default: <first directory>/report).", show_default=False)] = None,
 ) -> None:
-    """Write report.md, report.html, figures/*.png and tables/*.csv from evaluate results."""
+    """Tables and figures (report.md, report.html) from evaluate runs."""
     from uuvgrukf.errors import UserError
-    from uuvgrukf.report import run_report
+    from uuvgrukf.report import run_report  # as api.report does
 
     try:
         path = run_report(dirs, out)

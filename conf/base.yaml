@@ -1,0 +1,28 @@
+# The config every stage composes (each primary config, e.g. conf/evaluate.yaml, extends it): the same groups,
+# so a run's config is complete whichever stage wrote it.
+defaults:
+  - scenario: paper
+  - formation: triangle
+  - plant: fl
+  - current: paper
+  - controller: bsmc_rbf
+  - channel: bernoulli
+  - kalman: variant_b
+  - predictor: default
+  - train: paper
+  - generate: default
+  - metrics: default
+  - evaluate: default
+  - paths: default
+  - _self_
+  - experiment: null  # a preset under conf/experiment/ (a misspelt name is an error, not ignored)
+  - debug: null
+
+seed: 0
+threads: null  # torch/BLAS threads; null = all cores for one run, 1 per job under a parallel launcher
+
+hydra:
+  sweep:
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false
