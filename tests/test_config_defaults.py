@@ -73,12 +73,15 @@ def test_negative_seed_is_refused_naming_the_key(seed):
         config.validate(dataclasses.replace(config.Config(), seed=seed))
 
 
-def test_mirror_needs_increment_features():
+def test_mirror_symmetry_needs_increment_features():
     cfg = config.Config()
-    bad = dataclasses.replace(cfg, predictor=dataclasses.replace(cfg.predictor, features=config.Features.absolute))
+    absolute = dataclasses.replace(cfg.predictor, features=config.Features.absolute)
+    with pytest.raises(UserError, match=r"predictor\.symmetric"):
+        config.validate(dataclasses.replace(cfg, predictor=absolute))
+    plain = dataclasses.replace(absolute, symmetric=False)
     with pytest.raises(UserError, match=r"train\.mirror"):
-        config.validate(bad)
-    config.validate(dataclasses.replace(bad, train=dataclasses.replace(cfg.train, mirror=False)))
+        config.validate(dataclasses.replace(cfg, predictor=plain, train=dataclasses.replace(cfg.train, mirror=True)))
+    config.validate(dataclasses.replace(cfg, predictor=plain))
 
 
 @pytest.mark.parametrize("kind", [config.ChannelKind.bernoulli, config.ChannelKind.gilbert_elliott])

@@ -21,6 +21,10 @@ def test_wheel_ships_conf_and_runs_outside_the_checkout(tmp_path):
                     str(wheels), str(src)], check=True, capture_output=True)
     (wheel,) = wheels.glob("uuvgrukf-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
+    # every module ships (an editable install would otherwise hide a package missing from pyproject.toml)
+    sources = {p.relative_to(REPO).as_posix() for p in (REPO / "uuvgrukf").rglob("*.py")
+               if "__pycache__" not in p.parts}
+    assert not sources - set(names), sorted(sources - set(names))
     for cfg in ("uuvgrukf/conf/evaluate.yaml", "uuvgrukf/conf/channel/bernoulli.yaml",
                 "uuvgrukf/conf/debug/tiny.yaml", "uuvgrukf/conf/experiment/paper.yaml"):
         assert cfg in names, cfg

@@ -88,8 +88,8 @@ def test_run_train_writes_checkpoint_and_model_card(trained):
     assert on_disk["n_train_windows"] == card["n_train_windows"]
     # 3 train episodes of 200 s at 4 s: 51 samples, 51 - 11 = 40 windows each
     assert card["n_train_windows"] == 120 and card["n_val_windows"] == 80
-    assert card["n_fitted_windows"] == 240  # train.mirror: each window and its mirror image
-    assert card["batches_per_epoch"] == math.floor(240 / 16)
+    assert card["n_fitted_windows"] == 120  # train.mirror is off by default
+    assert card["batches_per_epoch"] == math.floor(120 / 16)
     assert card["epochs"] == 2 and card["lr_per_epoch"] == [1e-3, 1e-3]
     assert len(card["train_loss_per_epoch"]) == len(card["val_loss_per_epoch"]) == 2
     assert card["features"] == "increment" and card["seed"] == cfg.seed
@@ -174,7 +174,8 @@ def test_load_predictor_missing_and_corrupt(tmp_path, trained):
 def test_paper_preset_trains_on_episode_zero_and_says_it_is_partly_in_sample(tmp_path):
     write_helix_dataset(tmp_path / "leader.parquet", splits=["test", "train"], duration=400.0)
     cfg = make_cfg(tmp_path, features=Features.absolute)
-    cfg = replace(cfg, train=replace(cfg.train, single_trajectory=True, mirror=False))
+    cfg = replace(cfg, train=replace(cfg.train, single_trajectory=True),
+                  predictor=replace(cfg.predictor, symmetric=False))
     card = run_train(cfg)
     n = 101 - 10  # 400 s at 4 s: 101 samples; absolute windows need 10 + 1
     assert card["n_train_windows"] == math.floor(0.8 * n) and card["n_val_windows"] == n - math.floor(0.8 * n)
@@ -230,8 +231,7 @@ def test_no_val_episodes(tmp_path):
 
 def test_too_few_training_windows(tmp_path):
     write_helix_dataset(tmp_path / "leader.parquet", splits=["train", "val"], duration=100.0)
-    cfg = make_cfg(tmp_path)  # 26 samples - 11 = 15 windows < one batch of 16 (no mirror images)
-    cfg = replace(cfg, train=replace(cfg.train, mirror=False))
+    cfg = make_cfg(tmp_path)  # 26 samples - 11 = 15 windows < one batch of 16
     with pytest.raises(UserError, match=r"only 15 training windows.*train\.batch_size=16"):
         run_train(cfg)
     assert_nothing_written(cfg)

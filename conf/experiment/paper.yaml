@@ -4,10 +4,10 @@ generate:
   episodes: 1
 predictor:
   features: absolute
+  symmetric: false    # absolute features are not mirror-symmetric
 train:
   single_trajectory: true
   train_fraction: 0.8
-  mirror: false       # absolute features are not mirror-symmetric
 paths:
   dataset: data/paper/leader.parquet
   model: data/paper/gru.pt

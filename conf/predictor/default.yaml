@@ -4,3 +4,4 @@ hidden: 128
 layers: 1
 window: 10             # W samples at the broadcast spacing
 sample_period_s: 4.0
+symmetric: true        # mirror-equivariant prediction: f(x) averaged with the mirror of f(mirrored x)

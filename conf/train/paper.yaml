@@ -10,4 +10,4 @@ weight_decay: 1.0e-4
 shuffle: true       # one seeded shuffle ('once')
 single_trajectory: false
 train_fraction: 0.8
-mirror: true        # add the mirror image of every training window (left <-> right turn); increment features
+mirror: false       # also fit on the mirror image of every window (left <-> right turn); doubles training

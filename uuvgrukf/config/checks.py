@@ -23,9 +23,10 @@ def check_across_groups(cfg: Config) -> None:
             f"scenario.followers_init has {len(s.followers_init)} entries but the formation has {n} followers")
     _multiple_of_dt("channel.broadcast_period_s", cfg.channel.broadcast_period_s, s.dt)
     _multiple_of_dt("predictor.sample_period_s", cfg.predictor.sample_period_s, s.dt)
-    require(not cfg.train.mirror or cfg.predictor.features is Features.increment,
-            "train.mirror=true needs predictor.features=increment (absolute features are not mirror-symmetric); "
-            "set train.mirror=false")
+    for key, on in (("train.mirror", cfg.train.mirror), ("predictor.symmetric", cfg.predictor.symmetric)):
+        require(not on or cfg.predictor.features is Features.increment,
+                f"{key}=true needs predictor.features=increment (absolute features are not mirror-symmetric); "
+                f"set {key}=false")
     require(cfg.metrics.t0_s < s.duration_s,
             f"metrics.t0_s ({cfg.metrics.t0_s}) must be in [0, scenario.duration_s = {s.duration_s})")
 

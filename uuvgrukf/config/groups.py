@@ -228,6 +228,8 @@ class PredictorConfig:
     layers: int = 1
     window: int = 10  # W samples at the broadcast spacing
     sample_period_s: float = 4.0  # spacing of the GRU samples [s]
+    # mirror-equivariant prediction: average f(x) with the mirror of f(mirrored x) (increment features only)
+    symmetric: bool = True
 
     def check(self) -> None:
         require(self.hidden >= 1 and self.layers >= 1, "predictor.hidden and predictor.layers must be >= 1")
@@ -249,8 +251,9 @@ class TrainConfig:
     # paper preset: train on the first fraction of the paper trajectory's windows, validate on the rest
     single_trajectory: bool = False
     train_fraction: float = 0.8
-    # add the mirror image (left turn <-> right turn) of every training window; increment features only
-    mirror: bool = True
+    # also fit on the mirror image (left turn <-> right turn) of every training window (doubles the training
+    # time; the default dataset already draws both turn directions); increment features only
+    mirror: bool = False
 
     def check(self) -> None:
         require(self.epochs >= 1, f"train.epochs must be >= 1, got {self.epochs}")

@@ -21,7 +21,7 @@ from uuvgrukf.predictor.training import TrainedGRU, inference_copy
 from uuvgrukf.state import N_STATE
 
 CHECKPOINT_KIND = "uuvgrukf-gru"
-CHECKPOINT_VERSION = 2  # 2: float64 inference, mirror flag and training ranges
+CHECKPOINT_VERSION = 2  # 2: float64 inference, the symmetric flag and the training ranges
 
 
 def save_checkpoint(path: str | Path, content: dict) -> Path:
@@ -32,6 +32,9 @@ def save_checkpoint(path: str | Path, content: dict) -> Path:
 
 
 def _show(v: object) -> object:
+    """A value as it is written on the command line."""
+    if isinstance(v, bool):
+        return str(v).lower()
     return v.value if isinstance(v, Features) else v
 
 
@@ -55,11 +58,11 @@ def load_predictor(path: str | Path, predictor_cfg: PredictorConfig) -> TrainedG
         d = ckpt["predictor"]
         saved = PredictorConfig(
             features=Features(d["features"]), hidden=int(d["hidden"]), layers=int(d["layers"]),
-            window=int(d["window"]), sample_period_s=float(d["sample_period_s"]),
+            window=int(d["window"]), sample_period_s=float(d["sample_period_s"]), symmetric=bool(d["symmetric"]),
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise UserError(f"{path}: checkpoint has an invalid predictor config: {exc!r}") from None
-    for key in ("features", "window", "hidden", "layers", "sample_period_s"):
+    for key in ("features", "window", "hidden", "layers", "sample_period_s", "symmetric"):
         have, want = getattr(saved, key), getattr(predictor_cfg, key)
         same = math.isclose(have, want) if isinstance(have, float) else have == want
         if not same:
@@ -79,4 +82,4 @@ def load_predictor(path: str | Path, predictor_cfg: PredictorConfig) -> TrainedG
         raise UserError(f"{path}: checkpoint R_gru has shape {r_gru.shape}, expected (10,)")
     model.eval()
     return TrainedGRU(inference_copy(model), normaliser, saved.features, saved.window, saved.sample_period_s, r_gru,
-                      r_gru_raw, mirror=bool(ckpt.get("mirror", False)), ranges=ckpt.get("ranges"))
+                      r_gru_raw, mirror=saved.symmetric, ranges=ckpt.get("ranges"))

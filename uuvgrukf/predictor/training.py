@@ -234,6 +234,8 @@ def predict_next(
     if any(t.dtype != torch.float64 for t in tensors):  # a float32 training model: predict with a copy
         model = inference_copy(model)
     raw = encode(features, histories)
+    if mirror and features is not Features.increment:
+        raise ValueError("mirror-averaged prediction needs increment features")
     if mirror:
         both = _raw_outputs(model, normaliser, np.concatenate([raw, raw * MIRROR]))
         m = len(raw)

@@ -81,11 +81,15 @@ def _split(ds: LeaderDataset, cfg: Config) -> tuple[tuple[np.ndarray, ...], tupl
     return train, val, f"by episode: {len(train_ids)} train, {len(val_ids)} val"
 
 
-SYMMETRY_NOTE = (
-    "mirror-equivariant: trained on every window and its mirror image (train.mirror), and each prediction is "
-    "averaged with the mirror of the prediction for the mirrored history, so a left turn is predicted exactly as "
-    "the mirror image of a right turn"
-)
+def symmetry_note(cfg: Config) -> str:
+    """What the model card says about left and right turns."""
+    data = "both turn directions" if cfg.generate.both_directions else "the turn directions in its dataset"
+    fit = " plus the mirror image of every training window (train.mirror)" if cfg.train.mirror else ""
+    if not cfg.predictor.symmetric:
+        return f"not symmetric by construction: trained on {data}{fit}"
+    return (f"mirror-equivariant by construction (predictor.symmetric): each prediction is averaged with the "
+            f"mirror of the prediction for the mirrored history, so a left turn is predicted exactly as the "
+            f"mirror image of a right turn; trained on {data}{fit}")
 
 
 def _ranges(ds: LeaderDataset, ids: list[int]) -> dict[str, list[float]]:
@@ -103,7 +107,7 @@ def run_train(cfg: Config) -> dict:
     train, val, split = _split(ds, cfg)
     log.info("training on %d windows, validating on %d (%s)", len(train[0]), len(val[0]), split)
     model, normaliser, history = fit(p, tr, train[:2], val[:2], cfg.seed)
-    report = validation_report(model, normaliser, p.features, val[2], val[3], p.sample_period_s, tr.mirror)
+    report = validation_report(model, normaliser, p.features, val[2], val[3], p.sample_period_s, p.symmetric)
     ranges = _ranges(ds, [0] if tr.single_trajectory else ds.episode_ids("train") + ds.episode_ids("val"))
     r_gru = np.maximum(report.r_gru_raw, expand_groups(cfg.kalman.r_gru_floor))
 
@@ -119,7 +123,6 @@ def run_train(cfg: Config) -> dict:
         "r_gru_floor": [float(v) for v in cfg.kalman.r_gru_floor],
         "dataset": dataset,
         "history": history.to_dict(),
-        "mirror": tr.mirror,
         "ranges": ranges,
         "version": __version__,
         "seed": cfg.seed,
@@ -141,7 +144,7 @@ def run_train(cfg: Config) -> dict:
         "n_val_windows": history.n_val,
         "split": split,
         "training_ranges": ranges,
-        "symmetry": SYMMETRY_NOTE if tr.mirror else "none: the GRU sees only the turn directions in its data",
+        "symmetry": symmetry_note(cfg),
         "validation": report.to_dict(),
         "r_gru_raw": checkpoint["r_gru_raw"],
         "r_gru": checkpoint["r_gru"],
