@@ -22,7 +22,7 @@ from uuvgrukf.estimators.base import Ideal
 from uuvgrukf.estimators.kf_backends import make_backend
 from uuvgrukf.kernels.kalman import transition_matrix
 from uuvgrukf.runtime import apply_threads
-from uuvgrukf.sim.params import build_params, initial_state, paper_episodes
+from uuvgrukf.sim.params import build_params, initial_state, nominal_episodes
 from uuvgrukf.sim.rollout import RolloutInputs, rollout
 
 
@@ -36,7 +36,7 @@ def timed(fn, repeat: int = 1) -> float:
 
 
 def rollout_seconds(cfg: Config, batch: int) -> tuple[float, int]:
-    p = build_params(cfg, paper_episodes(cfg, batch))
+    p = build_params(cfg, nominal_episodes(cfg, batch))
     eta0, eta_dot0 = initial_state(cfg, p)
     T, F = p.n_steps, p.n_vehicles - 1
     inputs = RolloutInputs(broadcast=np.zeros(T, bool), received=np.zeros((batch, T, F), bool))

@@ -9,7 +9,7 @@ import pytest
 from conftest import short_config
 
 from uuvgrukf.kernels.current import current_ned, disturbance, make_current
-from uuvgrukf.sim.params import build_params, paper_episodes
+from uuvgrukf.sim.params import build_params, nominal_episodes
 
 GAINS = np.array([0.05, 0.2, 0.5])  # K_c = diag(1/T_u, 1/T_v, 1/T_w) with T = 20, 5, 2 s: distinct per axis
 
@@ -112,7 +112,7 @@ def test_each_episode_its_current_each_vehicle_its_attitude():
 def test_config_to_current_params():
     """Paper scenario: 0.3 m/s at 30 deg, no vertical angle; K_c = 1 / current.time_constants_s."""
     cfg = short_config(20.0)
-    p = build_params(cfg, paper_episodes(cfg)).plant.current
+    p = build_params(cfg, nominal_episodes(cfg)).plant.current
     V = cfg.current.speed
     np.testing.assert_allclose(p.base, [[V * math.cos(math.pi / 6), V * 0.5, 0.0]], atol=1e-15)
     np.testing.assert_allclose(p.gains, 1.0 / np.asarray(cfg.current.time_constants_s), rtol=1e-15)

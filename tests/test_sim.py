@@ -9,7 +9,7 @@ from conftest import short_config
 from uuvgrukf.config import Config, CurrentConfig, GenerateConfig, PlantConfig
 from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.base import Ideal
-from uuvgrukf.sim.params import Episodes, build_params, initial_state, paper_episodes
+from uuvgrukf.sim.params import Episodes, build_params, initial_state, nominal_episodes
 from uuvgrukf.sim.rollout import NonFiniteStateError, RolloutInputs, rollout
 from uuvgrukf.stages.generate import draw_episodes
 
@@ -29,7 +29,7 @@ def calm(cfg: Config) -> Config:
 
 def test_leader_reproduces_the_helix_without_disturbance():
     cfg = calm(short_config(400.0))
-    rec = run(cfg, paper_episodes(cfg), followers=False)
+    rec = run(cfg, nominal_episodes(cfg), followers=False)
     late = rec.t >= 250.0
     x, y, z = (rec.eta[0, late, 0, i] for i in range(3))
     radius = np.hypot(x - 0.0, y - cfg.scenario.radius)  # centre (0, R_t) of MATH S1
@@ -41,7 +41,7 @@ def test_leader_reproduces_the_helix_without_disturbance():
 
 def test_leader_tracks_within_a_bound_with_current_and_uncertainty():
     cfg = short_config(400.0)
-    rec = run(cfg, paper_episodes(cfg), followers=False)
+    rec = run(cfg, nominal_episodes(cfg), followers=False)
     late = rec.t >= 100.0
     err = rec.eta[0, late, 0, :3] - rec.eta_d[0, late, 0, :3]
     assert np.abs(err).max() < 0.05
@@ -53,7 +53,7 @@ def test_batch_invariance_episode_alone_equals_episode_in_a_batch():
     cfg = replace(short_config(60.0), generate=replace(GenerateConfig(), episodes=5))
     eps = draw_episodes(cfg)
     batch = run(cfg, eps)
-    one = Episodes(**{k: v[3:4] for k, v in eps.as_columns().items()})
+    one = eps.select(slice(3, 4))
     alone = run(cfg, one)
     np.testing.assert_allclose(alone.eta[0], batch.eta[3], rtol=0, atol=1e-12)
     np.testing.assert_allclose(alone.eta_dot[0], batch.eta_dot[3], rtol=0, atol=1e-12)
@@ -69,14 +69,14 @@ def test_same_seed_same_arrays_and_seed_changes_draws():
 
 def test_rk4_substeps_converge():
     cfg = short_config(300.0)
-    one = run(cfg, paper_episodes(cfg))
-    ten = run(replace(cfg, plant=replace(cfg.plant, substeps=10)), paper_episodes(cfg))
+    one = run(cfg, nominal_episodes(cfg))
+    ten = run(replace(cfg, plant=replace(cfg.plant, substeps=10)), nominal_episodes(cfg))
     assert np.abs(one.eta[..., :3] - ten.eta[..., :3]).max() < 1e-4
 
 
 def test_non_finite_state_names_episode_vehicle_and_time():
     cfg = short_config(20.0)
-    p = build_params(cfg, paper_episodes(cfg, 2))
+    p = build_params(cfg, nominal_episodes(cfg, 2))
     eta0, eta_dot0 = initial_state(cfg, p)
     eta0[1, 2, 0] = np.nan
     T = p.n_steps
@@ -95,7 +95,7 @@ def test_any_number_of_followers():
     init = [[-10.0, 0.0, 10.0, 0.0, 0.0, 1.5], [-20.0, 0.0, 10.0, 0.0, 0.0, 1.5], [-10.0, 8.0, 12.0, 0.0, 0.0, 1.5]]
     cfg = replace(cfg, formation=replace(FormationConfig(), offsets=offsets),
                   scenario=replace(cfg.scenario, followers_init=init))
-    rec = run(cfg, paper_episodes(cfg, 2))
+    rec = run(cfg, nominal_episodes(cfg, 2))
     assert rec.eta.shape[2] == 4 and rec.hat.shape[2] == 3
     # each follower starts where scenario.followers_init puts it, heading north at u = 1.5 m/s
     np.testing.assert_array_equal(rec.eta[:, 0, 1:], np.broadcast_to(np.array(init)[:, :5], (2, 3, 5)))

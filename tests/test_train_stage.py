@@ -15,7 +15,7 @@ import torch
 from conftest import helix_leader
 
 from uuvgrukf.config import Config, Features, PathsConfig
-from uuvgrukf.dataset import NU, STATE, read_dataset, write_dataset
+from uuvgrukf.dataset import NU, SCHEMA_VERSION, STATE, read_dataset, write_dataset
 from uuvgrukf.errors import UserError
 from uuvgrukf.kernels.kinematics import ned_to_body, wrap_angle
 from uuvgrukf.predictor.card import card_path
@@ -113,7 +113,7 @@ def test_checkpoint_keys(trained):
         "kind", "format_version", "state_dict", "predictor", "normaliser", "r_gru_raw", "r_gru",
         "r_gru_floor", "dataset", "history", "version", "seed",
     } <= set(ckpt)
-    assert ckpt["dataset"]["schema_version"] == 1 and len(ckpt["dataset"]["content_hash"]) == 64
+    assert ckpt["dataset"]["schema_version"] == SCHEMA_VERSION and len(ckpt["dataset"]["content_hash"]) == 64
     assert ckpt["predictor"]["features"] == "increment" and ckpt["predictor"]["hidden"] == 8
     assert ckpt["history"]["lr"] == [1e-3, 1e-3]
 

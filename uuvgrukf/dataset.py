@@ -16,9 +16,9 @@ from uuvgrukf.errors import UserError
 from uuvgrukf.io import atomic_path, decode_meta, encode_meta
 from uuvgrukf.state import NU, STATE, UNITS
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: the family column
 DATASET_KIND = "leader-dataset"
-COLUMNS = ["episode", "split", "t", *STATE, *NU]
+COLUMNS = ["episode", "split", "family", "t", *STATE, *NU]
 SPLITS = ("train", "val", "test")
 
 
@@ -26,6 +26,7 @@ def arrow_schema() -> pa.Schema:
     fields = [
         pa.field("episode", pa.int32()),
         pa.field("split", pa.dictionary(pa.int8(), pa.string())),
+        pa.field("family", pa.dictionary(pa.int8(), pa.string())),
         pa.field("t", pa.float64()),
     ]
     fields += [pa.field(c, pa.float64()) for c in STATE + NU]
@@ -51,6 +52,11 @@ class LeaderDataset:
             ep = ep[ep["split"] == split]
         return [int(e) for e in ep["episode"]]
 
+    def family(self, episode: int) -> str:
+        """The leader family of an episode (``paper`` for the spirals)."""
+        row = self.episodes.loc[self.episodes["episode"] == episode, "family"]
+        return str(row.iloc[0]) if len(row) else "paper"
+
     def states(self, episode: int) -> tuple[np.ndarray, np.ndarray]:
         """Time ``(T,)`` and state X = [eta; eta_dot] ``(T, 10)`` of one episode."""
         rows = self.frame[self.frame["episode"] == episode]
@@ -71,8 +77,13 @@ def _plain(v: object) -> object:
 
 
 def write_dataset(path: str | Path, frame: pd.DataFrame, episodes: pd.DataFrame, config_yaml: str) -> Path:
-    """Write atomically with the schema and metadata of DESIGN §7."""
+    """Write atomically with the schema and metadata of DESIGN §7 (a frame without ``family`` is all
+    ``paper``)."""
     path = Path(path)
+    if "family" not in frame:
+        frame = frame.assign(family="paper")
+    if "family" not in episodes:
+        episodes = episodes.assign(family="paper")
     table = pa.Table.from_pandas(frame[COLUMNS], schema=arrow_schema(), preserve_index=False)
     meta = encode_meta(
         {
@@ -112,6 +123,7 @@ def read_dataset(path: str | Path) -> LeaderDataset:
         raise UserError(f"{path}: dataset is missing columns: {', '.join(missing)}")
     frame = table.select(COLUMNS).to_pandas()
     frame["split"] = frame["split"].astype(str)
+    frame["family"] = frame["family"].astype(str)
     if not np.isfinite(frame[["t", *STATE, *NU]].to_numpy()).all():
         raise UserError(f"{path}: dataset contains non-finite values")
     episodes = pd.DataFrame(meta.get("episodes") or [])

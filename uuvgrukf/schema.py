@@ -13,5 +13,5 @@ OUTPUTS = ("timeseries.parquet", "metrics.parquet", "config.yaml", "summary.json
 METRIC_COLUMNS = ("episode", "estimator", "vehicle", "quantity", *METRICS, *FOLLOWER_METRICS)
 TIMESERIES_COLUMNS = (
     "episode", "estimator", "vehicle", "t", *QUANTITIES, *(f"e_{q}" for q in QUANTITIES),
-    *(f"hat_{q}" for q in QUANTITIES), "broadcast", "received",
+    *(f"hat_{q}" for q in QUANTITIES), "yaw_cmd", "dive_cmd", "broadcast", "received",
 )

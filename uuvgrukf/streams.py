@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-NAMES = ("init", "channel", "noise", "torch", "generate", "shuffle")
+NAMES = ("init", "channel", "noise", "torch", "generate", "shuffle", "families", "evaluate-leader")
 
 
 class Streams:
@@ -20,6 +20,13 @@ class Streams:
 
     def rng(self, name: str) -> np.random.Generator:
         return np.random.Generator(np.random.PCG64(self._seqs[name]))
+
+    def episode_rng(self, name: str, episode: int) -> np.random.Generator:
+        """A Generator for one episode of stream ``name``: depends on the seed, the name and the episode
+        number only, so a chunk of episodes draws what one big batch would."""
+        seq = self._seqs[name]
+        child = np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, int(episode)))
+        return np.random.Generator(np.random.PCG64(child))
 
     def int_seed(self, name: str) -> int:
         """A 63-bit integer seed for libraries that take one (torch)."""

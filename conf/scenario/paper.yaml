@@ -1,4 +1,6 @@
-# The paper's spiral dive (MATH S1, §7). Units: m, rad, s.
+# The paper's spiral dive (MATH S1, §7), and the nominal values and ranges of every other kind of leader plan
+# (conf/scenario/<kind>.yaml select a kind). Units: m, rad, s.
+kind: spiral         # spiral | lawnmower | waypoints | yoyo | random
 duration_s: 1500.0   # simulated time (FROM-SOURCE)
 dt: 0.1              # control period T = the simulation step
 radius: 50.0         # spiral radius R_t
@@ -9,3 +11,32 @@ pitch_on_path: true  # theta_1d = -atan(w_z / U); false: 0
 followers_init:      # [x, y, z, theta, psi, u] of UUV2, UUV3
   - [-12.0, -9.0, 12.0, 0.0, 0.0, 1.5]
   - [-6.0, 10.0, 8.0, 0.0, 0.0, 1.5]
+speed: 1.5           # U [m/s] of every kind but the spiral (U = R_t |r|): a REMUS-class vehicle
+yaw_rate_max: 0.05   # the tightest turn the vehicle flies [rad/s]: turn radii >= speed / yaw_rate_max
+yaw_accel_max: 0.01  # plan switches are smoothed so that |r_dot| <= this [rad/s^2]
+pitch_rate_max: 0.02 # ... and |theta_dot| <= this [rad/s]
+min_switch_s: 2.0    # the shortest smoothing of a switch [s]
+lawnmower:           # straight legs joined by 180-degree turns of alternating direction
+  leg_length_m: 200.0
+  turn_radius_m: 40.0
+  dive_rate: 0.0
+  leg_length_range: [100.0, 300.0]   # drawn plans (evaluate.leader=drawn, generate.families)
+  turn_radius_range: [30.0, 60.0]
+waypoints:           # a route through random waypoints in a box centred on the start
+  box_m: 600.0
+  leg_min_m: 50.0
+  leg_max_m: 300.0
+  turn_radius_m: 40.0
+  turn_radius_range: [30.0, 60.0]
+yoyo:                # depth cycling at a bounded dive angle
+  depth_min_m: 10.0
+  depth_max_m: 40.0
+  dive_angle_deg: 15.0
+  legs: false        # true: the heading follows the lawnmower's legs and turns
+  depth_span_range: [20.0, 50.0]
+  dive_angle_range: [8.0, 20.0]
+random:              # unplanned manoeuvres: piecewise-constant yaw and dive rate
+  switch_mean_s: 60.0
+  yaw_rate_max: 0.05
+  dive_rate_max: 0.1
+  depth_range: [5.0, 100.0]

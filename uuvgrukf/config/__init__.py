@@ -1,7 +1,7 @@
 """Typed configuration: plain values, validated once at the CLI edge (DESIGN §10).
 
-- :mod:`uuvgrukf.config.groups`: one frozen dataclass per concern (``conf/<group>/*.yaml`` mirrors them),
-  each with its own ``check()``;
+- :mod:`uuvgrukf.config.groups` and :mod:`uuvgrukf.config.scenario`: one frozen dataclass per concern
+  (``conf/<group>/*.yaml`` mirrors them), each with its own ``check()`` (:mod:`uuvgrukf.config.rules`);
 - :mod:`uuvgrukf.config.checks`: :func:`validate`, the group checks plus the rules across groups;
 - :mod:`uuvgrukf.config.load`: :func:`load` (plain dict -> validated :class:`Config`) and :func:`to_dict`.
 """
@@ -9,6 +9,7 @@
 from uuvgrukf.config.checks import check_across_groups, validate
 from uuvgrukf.config.groups import (
     ESTIMATORS,
+    FAMILIES,
     GRU_ESTIMATORS,
     ChannelConfig,
     ChannelKind,
@@ -21,20 +22,56 @@ from uuvgrukf.config.groups import (
     GenerateConfig,
     KalmanConfig,
     KFBackendKind,
+    LeaderMode,
     MetricsConfig,
     PathsConfig,
     PlantConfig,
     PredictorConfig,
-    ScenarioConfig,
     Switching,
     TrainConfig,
     Transition,
 )
 from uuvgrukf.config.load import load, to_dict
+from uuvgrukf.config.scenario import (
+    LawnmowerConfig,
+    RandomConfig,
+    ScenarioConfig,
+    ScenarioKind,
+    WaypointsConfig,
+    YoyoConfig,
+)
 
 __all__ = [
-    "ESTIMATORS", "GRU_ESTIMATORS", "ChannelConfig", "ChannelKind", "Config", "ControllerConfig", "CurrentConfig",
-    "EvaluateConfig", "Features", "FormationConfig", "GenerateConfig", "KFBackendKind", "KalmanConfig",
-    "MetricsConfig", "PathsConfig", "PlantConfig", "PredictorConfig", "ScenarioConfig", "Switching", "TrainConfig",
-    "Transition", "check_across_groups", "load", "to_dict", "validate",
+    "ESTIMATORS",
+    "FAMILIES",
+    "GRU_ESTIMATORS",
+    "ChannelConfig",
+    "ChannelKind",
+    "Config",
+    "ControllerConfig",
+    "CurrentConfig",
+    "EvaluateConfig",
+    "Features",
+    "FormationConfig",
+    "GenerateConfig",
+    "KFBackendKind",
+    "KalmanConfig",
+    "LawnmowerConfig",
+    "LeaderMode",
+    "MetricsConfig",
+    "PathsConfig",
+    "PlantConfig",
+    "PredictorConfig",
+    "RandomConfig",
+    "ScenarioConfig",
+    "ScenarioKind",
+    "Switching",
+    "TrainConfig",
+    "Transition",
+    "WaypointsConfig",
+    "YoyoConfig",
+    "check_across_groups",
+    "load",
+    "to_dict",
+    "validate",
 ]

@@ -12,24 +12,8 @@ import enum
 import math
 from dataclasses import dataclass, field
 
-from uuvgrukf.errors import UserError
-
-
-def require(cond: bool, message: str) -> None:
-    if not cond:
-        raise UserError(message)
-
-
-def require_range(key: str, r: list[float], lo: float | None = None) -> None:
-    require(len(r) == 2 and r[0] <= r[1], f"{key}: expected a range [low, high] with low <= high, got {r}")
-    if lo is not None:
-        require(r[0] >= lo, f"{key}: values must be >= {lo}, got {r}")
-
-
-def require_positive(group: object, prefix: str, names: tuple[str, ...]) -> None:
-    for name in names:
-        v = getattr(group, name)
-        require(v > 0, f"{prefix}.{name} must be > 0, got {v}")
+from uuvgrukf.config.rules import require, require_positive, require_range
+from uuvgrukf.config.scenario import ScenarioConfig
 
 
 class Switching(enum.Enum):
@@ -67,38 +51,16 @@ class Features(enum.Enum):
     increment = "increment"
 
 
+class LeaderMode(enum.Enum):
+    """``nominal``: every evaluate episode flies the scenario's plan; ``drawn``: each draws its own."""
+
+    nominal = "nominal"
+    drawn = "drawn"
+
+
+FAMILIES = ("paper", "lawnmower", "waypoints", "yoyo", "random")  # generate.families; paper = drawn spirals
 ESTIMATORS = ("ideal", "hold", "kf", "gru", "gru_kf")
 GRU_ESTIMATORS = ("gru", "gru_kf")
-
-
-@dataclass(frozen=True)
-class ScenarioConfig:
-    duration_s: float = 1500.0  # simulated time [s] (paper: 1500 s)
-    dt: float = 0.1  # control period T [s]; the simulation step
-    radius: float = 50.0  # spiral radius R_t [m], MATH S1
-    yaw_rate: float = 0.03  # planned yaw rate r [rad/s], MATH S1 (sign = turn direction)
-    dive_rate: float = 0.1  # dive rate w_z [m/s], MATH S1
-    start: list[float] = field(default_factory=lambda: [0.0, 0.0, 10.0, 0.0])  # leader start x, y, z [m], psi [rad]
-    pitch_on_path: bool = True  # theta_1d = -atan(w_z / (R_t r)); False: theta_1d = 0 (descent by heave)
-    # initial [x, y, z, theta, psi, u] of each follower (MATH §7); u is surge [m/s]
-    followers_init: list[list[float]] = field(
-        default_factory=lambda: [[-12.0, -9.0, 12.0, 0.0, 0.0, 1.5], [-6.0, 10.0, 8.0, 0.0, 0.0, 1.5]]
-    )
-
-    @property
-    def n_steps(self) -> int:
-        """Control steps k = 0 .. K-1 at t = k dt, K = duration / dt: 1500 s -> 15000 steps and 375 broadcasts
-        at t = 0, 4, ..., 1496 s (MATH §5)."""
-        return max(1, round(self.duration_s / self.dt))
-
-    def check(self) -> None:
-        require_positive(self, "scenario", ("duration_s", "dt", "radius"))
-        require(self.dt <= self.duration_s,
-                f"scenario.dt ({self.dt}) must not exceed scenario.duration_s ({self.duration_s})")
-        require(self.yaw_rate != 0, "scenario.yaw_rate must be non-zero (a spiral needs a turn)")
-        require(len(self.start) == 4, f"scenario.start: expected [x, y, z, psi], got {self.start}")
-        require(all(len(f) == 6 for f in self.followers_init),
-                "scenario.followers_init: expected [x, y, z, theta, psi, u] per follower")
 
 
 @dataclass(frozen=True)
@@ -275,9 +237,16 @@ class GenerateConfig:
     start_depth: list[float] = field(default_factory=lambda: [5.0, 30.0])  # z_0 range [m]
     current_speed: list[float] = field(default_factory=lambda: [0.0, 0.5])  # V_c range [m/s]
     plant_phase: list[float] = field(default_factory=lambda: [0.0, 2 * math.pi])  # uncertainty phase
+    # leader families mixed in the dataset (paper: spirals drawn from the ranges above; the others from
+    # scenario.<family>); episodes are shared out evenly and each split is stratified by family
+    families: list[str] = field(default_factory=lambda: ["paper"])
 
     def check(self) -> None:
         require(self.episodes >= 1, f"generate.episodes must be >= 1, got {self.episodes}")
+        require(len(self.families) >= 1, "generate.families must name at least one family")
+        for f in self.families:
+            require(f in FAMILIES, f"generate.families: unknown family {f!r} (choose from {', '.join(FAMILIES)})")
+        require(len(set(self.families)) == len(self.families), "generate.families: duplicate family names")
         require(len(self.splits) == 3 and all(x >= 0 for x in self.splits) and sum(self.splits) > 0,
                 f"generate.splits: expected 3 non-negative fractions (train, val, test), got {self.splits}")
         for name in ("radius", "yaw_rate", "dive_rate", "start_xy", "start_depth", "current_speed", "plant_phase"):
@@ -303,6 +272,7 @@ class MetricsConfig:
 class EvaluateConfig:
     episodes: int = 20
     estimators: list[str] = field(default_factory=lambda: list(ESTIMATORS))
+    leader: LeaderMode = LeaderMode.nominal  # drawn: each episode draws its own plan from scenario's ranges
     save_timeseries: int = 1  # episodes whose full records are written
     chunk_episodes: int | None = None  # run episodes in chunks of this size to bound memory (null: all at once)
     progress: bool = True

@@ -7,13 +7,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from uuvgrukf.config import Config, FormationConfig
+from uuvgrukf.config import Config, FormationConfig, ScenarioKind
 from uuvgrukf.kernels.controller import ControllerParams
 from uuvgrukf.kernels.current import make_current
 from uuvgrukf.kernels.formation import triangle_offsets
 from uuvgrukf.kernels.kinematics import body_to_ned
+from uuvgrukf.kernels.plan import EpisodePlan, PlanGrid, plan_grid
 from uuvgrukf.kernels.plant import PlantParams
-from uuvgrukf.kernels.reference import SpiralPlan, plan_at
+from uuvgrukf.sim.scenarios import drawn_plan, nominal_plan, spiral_plan
+from uuvgrukf.streams import Streams
 
 EPISODE_FIELDS = (
     "radius", "yaw_rate", "dive_rate", "x0", "y0", "z0", "psi0", "current_speed", "current_direction",
@@ -35,17 +37,40 @@ class Episodes:
     current_speed: np.ndarray
     current_direction: np.ndarray  # [rad]
     plant_phase: np.ndarray
+    # explicit plans of any kind (the spiral columns above are then NaN for non-spirals); None: the spirals
+    # the columns describe
+    plans: tuple[EpisodePlan, ...] | None = None
+    families: tuple[str, ...] | None = None  # the generate family (or scenario kind) of each episode
 
     @property
     def size(self) -> int:
         return int(self.radius.shape[0])
 
+    def plan_list(self) -> list[EpisodePlan]:
+        if self.plans is not None:
+            return list(self.plans)
+        cols = (self.radius, self.yaw_rate, self.dive_rate, self.x0, self.y0, self.z0, self.psi0)
+        return [spiral_plan(r, w, d, (x, y, z, p)) for r, w, d, x, y, z, p in zip(*cols, strict=True)]
+
+    def select(self, idx: slice) -> Episodes:
+        """The episodes ``idx`` of this block."""
+        return Episodes(**{f: getattr(self, f)[idx] for f in EPISODE_FIELDS},
+                        plans=None if self.plans is None else self.plans[idx],
+                        families=None if self.families is None else self.families[idx])
+
     def tile(self, reps: int) -> Episodes:
         """Repeat the whole block ``reps`` times (row ``s * B + b`` is episode ``b``)."""
-        return Episodes(**{f: np.tile(getattr(self, f), reps) for f in EPISODE_FIELDS})
+        return Episodes(**{f: np.tile(getattr(self, f), reps) for f in EPISODE_FIELDS},
+                        plans=None if self.plans is None else self.plans * reps,
+                        families=None if self.families is None else self.families * reps)
 
     def as_columns(self) -> dict[str, np.ndarray]:
-        return {f: getattr(self, f) for f in EPISODE_FIELDS}
+        cols = {f: getattr(self, f) for f in EPISODE_FIELDS}
+        plans = self.plan_list()
+        cols["family"] = np.array(self.families or ["paper"] * self.size, dtype=object)
+        cols["speed"] = np.array([p.speed for p in plans])
+        cols["switches"] = np.array([p.yaw.times.size + p.dive.times.size - 2 for p in plans], dtype=np.int64)
+        return cols
 
 
 def formation_offsets(formation: FormationConfig) -> np.ndarray:
@@ -55,8 +80,30 @@ def formation_offsets(formation: FormationConfig) -> np.ndarray:
     return triangle_offsets(formation.distance, math.radians(formation.angle_deg))
 
 
-def paper_episodes(cfg: Config, n: int = 1) -> Episodes:
-    """``n`` copies of the configured (by default the paper's, MATH §7) scenario."""
+def with_plans(base: Episodes, plans: list[EpisodePlan], families: list[str]) -> Episodes:
+    """``base`` (current, uncertainty phase) flying ``plans``; the spiral columns keep the spirals' values."""
+    cols = {f: getattr(base, f).astype(float).copy() for f in EPISODE_FIELDS}
+    for i, (p, fam) in enumerate(zip(plans, families, strict=True)):
+        cols["x0"][i], cols["y0"][i], cols["z0"][i], cols["psi0"][i] = p.x0, p.y0, p.z0, p.psi0
+        spiral = p.yaw.times.size == 1 and p.dive.times.size == 1 and p.yaw.values[0] != 0
+        r, w = p.yaw.values[0], p.dive.values[0]
+        cols["radius"][i], cols["yaw_rate"][i], cols["dive_rate"][i] = (
+            (p.speed / abs(r), r, w) if spiral and fam in ("paper", "spiral") else (np.nan,) * 3)
+    return Episodes(**cols, plans=tuple(plans), families=tuple(families))
+
+
+def drawn_episodes(cfg: Config, episodes: range) -> Episodes:
+    """``evaluate.leader=drawn``: episode e flies a plan of ``scenario.kind`` drawn from the scenario's ranges
+    with its own stream (``evaluate-leader``, never one that generate uses); current and uncertainty stay the
+    scenario's, so only the plan differs between episodes."""
+    streams = Streams(cfg.seed)
+    kind = cfg.scenario.kind.value
+    plans = [drawn_plan(kind, cfg, streams.episode_rng("evaluate-leader", e)) for e in episodes]
+    return with_plans(nominal_episodes(cfg, len(episodes)), plans, [kind] * len(plans))
+
+
+def nominal_episodes(cfg: Config, n: int = 1) -> Episodes:
+    """``n`` copies of the configured scenario (by default the paper's spiral, MATH §7) with its nominal plan."""
     s = cfg.scenario
     one = {
         "radius": s.radius, "yaw_rate": s.yaw_rate, "dive_rate": s.dive_rate,
@@ -64,14 +111,22 @@ def paper_episodes(cfg: Config, n: int = 1) -> Episodes:
         "current_speed": cfg.current.speed if cfg.current.enabled else 0.0,
         "current_direction": math.radians(cfg.current.direction_deg), "plant_phase": cfg.plant.phase,
     }
-    return Episodes(**{k: np.full(n, float(v)) for k, v in one.items()})
+    arrays = {k: np.full(n, float(v)) for k, v in one.items()}
+    if s.kind is ScenarioKind.spiral:
+        return Episodes(**arrays, families=(s.kind.value,) * n)
+    plan = nominal_plan(cfg)
+    for k in ("radius", "yaw_rate", "dive_rate"):
+        arrays[k] = np.full(n, np.nan)
+    return Episodes(**arrays, plans=(plan,) * n, families=(s.kind.value,) * n)
 
 
 @dataclass(frozen=True)
 class SimParams:
     dt: float
     n_steps: int
-    plan: SpiralPlan
+    plan: PlanGrid  # one row per distinct episode, on the control grid
+    plan_rows: np.ndarray  # (B,) row of ``plan`` that batch row b flies
+    speed: np.ndarray  # (B,) the plan's U per batch row
     plant: PlantParams
     controller: ControllerParams
     offsets: np.ndarray  # (F, 3) follower offsets [rho_x, rho_y, dz]
@@ -83,17 +138,18 @@ class SimParams:
 
     @property
     def batch(self) -> int:
-        return int(self.plan.radius.shape[0])
+        return int(self.plan_rows.shape[0])
 
 
-def build_params(cfg: Config, episodes: Episodes, with_followers: bool = True) -> SimParams:
-    """Everything the rollout needs, for the rows of ``episodes``."""
-    c, cur, pl = cfg.controller, cfg.current, cfg.plant
-    plan = SpiralPlan(
-        radius=episodes.radius, yaw_rate=episodes.yaw_rate, dive_rate=episodes.dive_rate,
-        x0=episodes.x0, y0=episodes.y0, z0=episodes.z0, psi0=episodes.psi0,
-        pitch_on_path=cfg.scenario.pitch_on_path,
-    )
+def build_params(cfg: Config, episodes: Episodes, with_followers: bool = True, repeat: int = 1) -> SimParams:
+    """Everything the rollout needs for ``repeat`` copies of ``episodes`` (row ``s * E + e`` is episode e):
+    the plans are computed once per episode, the per-row parameters tiled."""
+    c, cur, pl, s = cfg.controller, cfg.current, cfg.plant, cfg.scenario
+    plans = episodes.plan_list()
+    grid = plan_grid(plans, np.arange(s.n_steps) * s.dt, s.pitch_on_path)
+    rows = np.tile(np.arange(episodes.size), repeat)
+    speed = np.array([p.speed for p in plans])[rows]
+    episodes = episodes.tile(repeat) if repeat != 1 else episodes
     current = None
     if cur.enabled:
         current = make_current(
@@ -114,22 +170,32 @@ def build_params(cfg: Config, episodes: Episodes, with_followers: bool = True) -
     )
     offsets = formation_offsets(cfg.formation) if with_followers else np.zeros((0, 3))
     return SimParams(
-        dt=cfg.scenario.dt, n_steps=cfg.scenario.n_steps, plan=plan, plant=plant, controller=controller,
+        dt=s.dt, n_steps=s.n_steps, plan=grid, plan_rows=rows, speed=speed, plant=plant, controller=controller,
         offsets=offsets, compensate_current=c.compensate_current,
     )
 
 
 def initial_state(cfg: Config, params: SimParams) -> tuple[np.ndarray, np.ndarray]:
     """(eta, eta_dot) at t = 0, ``(B, N, 5)``: the leader at the plan start with theta = 0 and surge U
-    (MATH §7: "yaw, surge u, remaining states 0"), the followers from ``scenario.followers_init``."""
+    (MATH §7: "yaw, surge u, remaining states 0"); the followers where ``scenario.followers_init`` puts them
+    relative to ``scenario.start``, carried into each plan's own start frame (so every kind starts with the
+    paper's formation errors; for a plan that starts at ``scenario.start`` they are the given states)."""
     B, N = params.batch, params.n_vehicles
     eta0 = np.zeros((B, N, 5))
     nu0 = np.zeros((B, N, 5))
-    eta_plan, _, _ = plan_at(params.plan, 0.0)
+    eta_plan = params.plan.eta[params.plan_rows, 0]
     eta0[:, 0, :3] = eta_plan[:, :3]
     eta0[:, 0, 4] = eta_plan[:, 4]
-    nu0[:, 0, 0] = params.plan.speed
+    nu0[:, 0, 0] = params.speed
+    sx, sy, sz, spsi = cfg.scenario.start
+    turn = eta_plan[:, 4] - spsi
+    c, s = np.cos(turn), np.sin(turn)
     for i, f in enumerate(cfg.scenario.followers_init[: N - 1], start=1):
-        eta0[:, i] = f[:5]
+        dx, dy = f[0] - sx, f[1] - sy
+        eta0[:, i, 0] = eta_plan[:, 0] + c * dx - s * dy
+        eta0[:, i, 1] = eta_plan[:, 1] + s * dx + c * dy
+        eta0[:, i, 2] = eta_plan[:, 2] + (f[2] - sz)
+        eta0[:, i, 3] = f[3]
+        eta0[:, i, 4] = f[4] + turn
         nu0[:, i, 0] = f[5]
     return eta0, body_to_ned(eta0, nu0)

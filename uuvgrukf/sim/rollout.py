@@ -17,7 +17,6 @@ from uuvgrukf.kernels.controller import control_step
 from uuvgrukf.kernels.current import disturbance
 from uuvgrukf.kernels.formation import follower_desired
 from uuvgrukf.kernels.plant import plant_step
-from uuvgrukf.kernels.reference import plan_at
 from uuvgrukf.sim.params import SimParams
 
 
@@ -45,13 +44,16 @@ class Record:
     u_lin: np.ndarray  # (B, T, N, 5) linearised control input
     broadcast: np.ndarray  # (T,)
     received: np.ndarray  # (B, T, F)
+    yaw_cmd: np.ndarray  # (B, T) the leader plan's commanded (unsmoothed) yaw rate
+    dive_cmd: np.ndarray  # (B, T) and dive rate
 
 
 def record_bytes(batch: int, steps: int, vehicles: int) -> int:
     """Bytes of the :class:`Record` of one rollout: five ``(B, T, N, 5)`` and one ``(B, T, F, 10)`` float64
-    arrays and the ``(B, T, F)`` received mask."""
+    arrays, the ``(B, T, F)`` received mask, the two ``(B, T)`` commands, and the plan grid (at most one
+    ``(T, 17)`` block per row)."""
     F = vehicles - 1
-    return batch * steps * (5 * vehicles * 5 * 8 + F * 10 * 8 + F)
+    return batch * steps * (5 * vehicles * 5 * 8 + F * 10 * 8 + F + 2 * 8 + 17 * 8)
 
 
 def rollout(
@@ -81,10 +83,11 @@ def rollout(
     offsets = params.offsets
     d_known = None
     report_every = max(1, T // 100)
+    plan, rows = (params.plan.eta, params.plan.eta_dot, params.plan.eta_ddot), params.plan_rows
 
     for k in range(T):
         t = k * dt
-        plan_eta, plan_dot, plan_ddot = plan_at(params.plan, t)
+        plan_eta, plan_dot, plan_ddot = (a[rows, k] for a in plan)
         leader = np.concatenate([eta[:, 0], eta_dot[:, 0]], -1)
         is_bc = bool(inputs.broadcast[k])
         if is_bc:
@@ -122,7 +125,8 @@ def rollout(
             progress(k + 1)
 
     return Record(
-        t=np.arange(T) * dt, hat=hat, broadcast=inputs.broadcast.copy(), received=inputs.received.copy(), **rec
+        t=np.arange(T) * dt, hat=hat, broadcast=inputs.broadcast.copy(), received=inputs.received.copy(),
+        yaw_cmd=params.plan.yaw_cmd[rows], dive_cmd=params.plan.dive_cmd[rows], **rec
     )
 
 

@@ -20,7 +20,7 @@ import yaml
 from uuvgrukf import __version__
 from uuvgrukf.analysis import metrics as M
 from uuvgrukf.analysis.stats import comparison_summary, summarise
-from uuvgrukf.config import GRU_ESTIMATORS, ChannelKind, Config, to_dict
+from uuvgrukf.config import GRU_ESTIMATORS, ChannelKind, Config, LeaderMode, to_dict
 from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.registry import build_estimator
 from uuvgrukf.kernels import channel
@@ -29,7 +29,7 @@ from uuvgrukf.predictor.coverage import out_of_distribution
 from uuvgrukf.progress import progress
 from uuvgrukf.runtime import RunInfo, available_memory_bytes
 from uuvgrukf.schema import OUTPUTS, RUN_KIND, RUN_SCHEMA_VERSION
-from uuvgrukf.sim.params import build_params, initial_state, paper_episodes
+from uuvgrukf.sim.params import build_params, drawn_episodes, initial_state, nominal_episodes
 from uuvgrukf.sim.rollout import Record, RolloutInputs, record_bytes, rollout
 from uuvgrukf.state import STATE, expand_groups
 from uuvgrukf.streams import Streams
@@ -138,7 +138,8 @@ def simulate(
     if predictor is None and any(n in GRU_ESTIMATORS for n in names):
         predictor = load_predictor_for(cfg)
     S, n = len(names), len(episodes)
-    params = build_params(cfg, paper_episodes(cfg, n).tile(S))
+    leaders = drawn_episodes(cfg, episodes) if cfg.evaluate.leader is LeaderMode.drawn else nominal_episodes(cfg, n)
+    params = build_params(cfg, leaders, repeat=S)
     eta0, eta_dot0 = initial_state(cfg, params)
     F = params.n_vehicles - 1
     broadcast, received, noise = draw_channel(cfg, E, F)
@@ -213,6 +214,8 @@ def timeseries_table(rec: Record, names: list[str], E: int, n_save: int, first: 
     for prefix, arr in (("d_", desired), ("e_", err), ("hat_", hat)):
         for j, q in enumerate(STATE):
             cols[prefix + q] = arr[..., j].transpose(order).ravel()
+    cols["yaw_cmd"] = np.repeat(rec.yaw_cmd[rows][:, None, :], N, 1).ravel()
+    cols["dive_cmd"] = np.repeat(rec.dive_cmd[rows][:, None, :], N, 1).ravel()
     cols["broadcast"] = np.tile(rec.broadcast, R * N)
     cols["received"] = received.transpose(order).ravel()
     return pd.DataFrame(cols)
@@ -250,6 +253,7 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
     summary = {
         "schema_version": RUN_SCHEMA_VERSION, "kind": RUN_KIND, "version": __version__, "seed": cfg.seed,
         "episodes": ev.episodes, "estimators": names, "steps": cfg.scenario.n_steps, "dt": cfg.scenario.dt,
+        "scenario": {"kind": cfg.scenario.kind.value, "leader": ev.leader.value},
         "channel": to_dict(cfg.channel), "transition": cfg.kalman.transition.value,
         "features": cfg.predictor.features.value, "threads": info.threads, "wall_s": None,
         "overrides": list(info.overrides), "sweep": info.sweep,

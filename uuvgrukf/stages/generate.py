@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 import pandas as pd
@@ -22,16 +23,27 @@ from uuvgrukf.estimators.base import Ideal
 from uuvgrukf.io import ensure_writable
 from uuvgrukf.kernels.kinematics import ned_to_body
 from uuvgrukf.progress import progress
-from uuvgrukf.sim.params import EPISODE_FIELDS, Episodes, build_params, initial_state, paper_episodes
+from uuvgrukf.sim.params import EPISODE_FIELDS, Episodes, build_params, initial_state, nominal_episodes, with_plans
 from uuvgrukf.sim.rollout import RolloutInputs, rollout
+from uuvgrukf.sim.scenarios import drawn_plan
 from uuvgrukf.state import ETA, ETA_DOT, NU
 from uuvgrukf.streams import Streams
 
 log = logging.getLogger("uuvgrukf")
 
 
+def family_of_episodes(cfg: Config) -> list[str]:
+    """Episode 0 is the scenario's own (``paper`` for the spiral); the others share ``generate.families`` out
+    in turn."""
+    fams, kind = cfg.generate.families, cfg.scenario.kind.value
+    return ["paper" if kind == "spiral" else kind] + [fams[i % len(fams)] for i in range(cfg.generate.episodes - 1)]
+
+
 def draw_episodes(cfg: Config) -> Episodes:
-    """Episode 0 from the scenario config, the rest drawn from ``generate.*`` ranges (seeded)."""
+    """Episode 0 from the scenario config, the rest drawn: spirals (``paper``) from ``generate.*`` ranges as
+    always (one ``generate`` stream, so a paper-only dataset is what it was), the other families from the
+    ranges in ``scenario.<family>`` with one ``families`` stream per episode. Current and uncertainty phase
+    come from ``generate.*`` for every family."""
     g, n = cfg.generate, cfg.generate.episodes
     rng = Streams(cfg.seed).rng("generate")
     m = n - 1
@@ -49,24 +61,36 @@ def draw_episodes(cfg: Config) -> Episodes:
         "current_direction": rng.uniform(0.0, 2.0 * math.pi, size=m),
         "plant_phase": uniform(g.plant_phase),
     }
-    first = paper_episodes(cfg, 1)
-    return Episodes(**{f: np.concatenate([getattr(first, f), drawn[f]]) for f in EPISODE_FIELDS})
+    first = nominal_episodes(cfg, 1)
+    episodes = Episodes(**{f: np.concatenate([getattr(first, f), drawn[f]]) for f in EPISODE_FIELDS})
+    families = family_of_episodes(cfg)
+    if families == ["paper"] * n:
+        return replace(episodes, families=tuple(families))
+    streams = Streams(cfg.seed)
+    plans = episodes.plan_list()
+    plans[0] = first.plan_list()[0]
+    for e in range(1, n):
+        if families[e] != "paper":
+            plans[e] = drawn_plan(families[e], cfg, streams.episode_rng("families", e))
+    return with_plans(episodes, plans, families)
 
 
-def assign_splits(n: int, fractions: list[float], seed: int) -> list[str]:
-    """Episode 0 -> test; the others shuffled and cut by ``fractions`` (at least one train and one val if
-    there are two or more of them)."""
+def assign_splits(n: int, fractions: list[float], seed: int, families: list[str] | None = None) -> list[str]:
+    """Episode 0 -> test; the others shuffled and cut by ``fractions`` within each family (stratified; at
+    least one train and one val in a family of two or more)."""
     splits = ["test"] * n
-    others = np.random.default_rng(seed).permutation(np.arange(1, n))
-    m = others.size
-    if m == 0:
-        return splits
-    f = np.asarray(fractions, float) / sum(fractions)
-    n_train = max(1, round(f[0] * m)) if f[0] > 0 else 0
-    n_val = max(1, round(f[1] * m)) if f[1] > 0 and m >= 2 else 0
-    n_train = min(n_train, m - n_val)
-    for i, ep in enumerate(others):
-        splits[int(ep)] = "train" if i < n_train else "val" if i < n_train + n_val else "test"
+    families = families or ["paper"] * n
+    rng = np.random.default_rng(seed)
+    for fam in dict.fromkeys(families[1:]):
+        members = np.array([e for e in range(1, n) if families[e] == fam])
+        others = rng.permutation(members)
+        m = others.size
+        f = np.asarray(fractions, float) / sum(fractions)
+        n_train = max(1, round(f[0] * m)) if f[0] > 0 else 0
+        n_val = max(1, round(f[1] * m)) if f[1] > 0 and m >= 2 else 0
+        n_train = min(n_train, m - n_val)
+        for i, ep in enumerate(others):
+            splits[int(ep)] = "train" if i < n_train else "val" if i < n_train + n_val else "test"
     return splits
 
 
@@ -84,12 +108,14 @@ def run_generate(cfg: Config) -> dict:
         rec = rollout(params, Ideal(), eta0, eta_dot0, inputs, progress=update,
                       row_names=[f"episode {b}" for b in range(B)])
 
-    splits = assign_splits(B, cfg.generate.splits, cfg.seed)
+    families = list(episodes.families or ["paper"] * B)
+    splits = assign_splits(B, cfg.generate.splits, cfg.seed, families)
     eta, eta_dot = rec.eta[:, :, 0], rec.eta_dot[:, :, 0]  # (B, T, 5)
     nu = ned_to_body(eta, eta_dot)
     cols = {
         "episode": np.repeat(np.arange(B, dtype=np.int32), T),
         "split": np.repeat(np.array(splits, dtype=object), T),
+        "family": np.repeat(np.array(families, dtype=object), T),
         "t": np.tile(rec.t, B),
     }
     for j, name in enumerate(ETA):
