@@ -182,7 +182,11 @@ def nominal_plan(cfg: Config) -> EpisodePlan:
         y = s.yoyo
         return yoyo_plan(s, s.start, y.depth_min_m, y.depth_max_m, y.dive_angle_deg, horizon)
     # waypoints and random are random by nature: the nominal plan is the one of the scenario's own stream
-    return drawn_plan(s.kind.value, cfg, np.random.default_rng(cfg.seed), start=s.start)
+    # (waypoints turn at the nominal scenario.waypoints.turn_radius_m)
+    rng = np.random.default_rng(cfg.seed)
+    if s.kind is ScenarioKind.waypoints:
+        return waypoints_plan(s, s.start, s.waypoints.turn_radius_m, rng, horizon)[0]
+    return drawn_plan(s.kind.value, cfg, rng, start=s.start)
 
 
 def drawn_plan(family: str, cfg: Config, rng: np.random.Generator, start=None) -> EpisodePlan:
