@@ -127,6 +127,13 @@ def waypoints_plan(s: ScenarioConfig, start, radius: float, rng: np.random.Gener
     return EpisodePlan(U, x0, y0, z0, psi0, yaw, Schedule.constant(0.0)), np.array(points)
 
 
+def yoyo_min_span(s: ScenarioConfig, angle_deg: float) -> float:
+    """The shortest depth span a yo-yo at ``angle_deg`` can fly: a leg between two turnarounds, commanded
+    (span + 2 extra) / w_z long, must last one smoothing tau, so span >= (1 - 2 YOYO_OVERSHOOT) w_z tau."""
+    w = s.speed * math.tan(math.radians(angle_deg))
+    return (1.0 - 2.0 * YOYO_OVERSHOOT) * w * switch_time(s, 2 * w, s.pitch_rate_max * s.speed)
+
+
 def yoyo_plan(s: ScenarioConfig, start, depth_min: float, depth_max: float, angle_deg: float,
               horizon: float) -> EpisodePlan:
     """Depth cycles between the limits; the start depth is ``depth_min`` (the start's own depth is ignored)."""
@@ -136,6 +143,11 @@ def yoyo_plan(s: ScenarioConfig, start, depth_min: float, depth_max: float, angl
     tau = switch_time(s, 2 * w, s.pitch_rate_max * U)
     extra = YOYO_OVERSHOOT * w * tau  # command past each limit so that the smoothed depth turns at it
     span = depth_max - depth_min
+    if span < yoyo_min_span(s, angle_deg):
+        raise ValueError(
+            f"yoyo: a depth span of {span:.4g} m at {angle_deg:.4g} deg is too short for its smoothed turnarounds "
+            f"(at least {yoyo_min_span(s, angle_deg):.4g} m): widen scenario.yoyo.depth_min_m..depth_max_m (or "
+            f"depth_span_range) or lower scenario.yoyo.dive_angle_deg (or dive_angle_range)")
     segments, t, sign = [((span + extra) / w, w)], (span + extra) / w, -1.0
     while t <= horizon:
         segments.append(((span + 2 * extra) / w, sign * w))
@@ -207,11 +219,15 @@ def drawn_plan(family: str, cfg: Config, rng: np.random.Generator, start=None) -
                               m.dive_rate, horizon)
     if family == "waypoints":
         return waypoints_plan(s, start, rng.uniform(*s.waypoints.turn_radius_range), rng, horizon)[0]
-    if family == "yoyo":
+    if family == "yoyo":  # (span, angle) redrawn where the span is too short for the angle's turnarounds
         y = s.yoyo
         depth_min = float(start[2])
-        return yoyo_plan(s, start, depth_min, depth_min + rng.uniform(*y.depth_span_range),
-                         rng.uniform(*y.dive_angle_range), horizon)
+        for _ in range(1000):
+            span, angle = rng.uniform(*y.depth_span_range), rng.uniform(*y.dive_angle_range)
+            if span >= yoyo_min_span(s, angle):
+                return yoyo_plan(s, start, depth_min, depth_min + span, angle, horizon)
+        raise ValueError("yoyo: no drawn depth span fits its dive angle's turnarounds; widen "
+                         "scenario.yoyo.depth_span_range or lower scenario.yoyo.dive_angle_range")
     if family == "random":
         return random_plan(s, start, rng, horizon)
     raise ValueError(f"unknown leader family {family!r}")
