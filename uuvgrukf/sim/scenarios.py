@@ -149,7 +149,7 @@ def yoyo_plan(s: ScenarioConfig, start, depth_min: float, depth_max: float, angl
             f"(at least {yoyo_min_span(s, angle_deg):.4g} m): widen scenario.yoyo.depth_min_m..depth_max_m (or "
             f"depth_span_range) or lower scenario.yoyo.dive_angle_deg (or dive_angle_range)")
     segments, t, sign = [((span + extra) / w, w)], (span + extra) / w, -1.0
-    while t <= horizon:
+    while t - tau / 2 <= horizon:  # every turnaround whose smoothing starts within the horizon (else it overshoots)
         segments.append(((span + 2 * extra) / w, sign * w))
         t += (span + 2 * extra) / w
         sign = -sign
