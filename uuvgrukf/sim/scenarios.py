@@ -168,13 +168,16 @@ def random_plan(s: ScenarioConfig, start, rng: np.random.Generator, horizon: flo
                 switch_time(s, 2 * rd.dive_rate_max, s.pitch_rate_max * U))
     if rd.switch_mean_s <= d_min:
         raise ValueError(f"scenario.random.switch_mean_s must exceed the longest switch ({d_min:.3g} s)")
-    yaw, dive, t, z = [], [], 0.0, z0
+    (lo, hi), yaw, dive, t, z = rd.depth_range, [], [], 0.0, z0
     while t <= horizon:
         duration = d_min + rng.exponential(rd.switch_mean_s - d_min)
         r = rng.uniform(-rd.yaw_rate_max, rd.yaw_rate_max)
         wz = rng.uniform(-rd.dive_rate_max, rd.dive_rate_max)
-        if not rd.depth_range[0] <= z + wz * duration <= rd.depth_range[1]:
+        if not lo <= z + wz * duration <= hi:
             wz = -wz  # turn back before leaving the depth band
+        if not lo <= z + wz * duration <= hi:  # out either way (a long segment, a narrow band): as far as it allows
+            wz = float(np.clip(np.clip(wz, (lo - z) / duration, (hi - z) / duration), -rd.dive_rate_max,
+                               rd.dive_rate_max))
         yaw.append((duration, r))
         dive.append((duration, wz))
         t, z = t + duration, z + wz * duration
