@@ -13,12 +13,12 @@ c_j = R_z(psi_a) [g_j * rho_j] (anchor heading psi_a, per component ``*``) with
     gru:     g_j = 1                                  (the GRU's prediction replaces the kinematic one)
     gru_kf:  g_j = Q_j / (Q_j + R_j)                  (the Kalman gain of a GRU measurement with noise R_j on a
                                                        prior whose error is the kinematic model's own, Q_j)
-    hybrid:  g_j = Q_j / (Q_j + R_j) * rho_j^2 / (rho_j^2 + s_j^2)   (a shrinkage gate: a correction that is
-                                                       small against the GRU's own error s_j^2 -- R_j, or the
-                                                       variance head's prediction -- is shrunk towards 0, so a
-                                                       leader the kinematic model already predicts, the steady
-                                                       spiral, keeps the kf's estimate; a large predicted
-                                                       residual, a manoeuvre, passes)
+    hybrid:  g_j = rho_j^2 / (rho_j^2 + s_j^2)         (a shrinkage gate: a correction that is small against
+                                                       the GRU's own error s_j^2 -- R_j, or the variance head's
+                                                       prediction -- is shrunk towards 0, so a leader the
+                                                       kinematic model already predicts, the steady spiral,
+                                                       keeps the kf's estimate; a large predicted residual, a
+                                                       manoeuvre, passes nearly whole)
 
 Between horizons c is interpolated linearly in tau (c = 0 before the loss is known, c_H beyond H T_b), so the
 estimate does not jump between broadcasts. With a predictor that outputs zero every mode is the kf exactly.
@@ -88,7 +88,7 @@ class ResidualFamily:
         mode = self.modes[rows][:, None, None]
         noise = self.R if var is None else var
         gate = rho**2 / (rho**2 + noise)
-        return np.where(mode == "gru", 1.0, np.where(mode == "gru_kf", self.gains, self.gains * gate))
+        return np.where(mode == "gru", 1.0, np.where(mode == "gru_kf", self.gains, gate))
 
     def _predict(self, b: ResidualBelief, need: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Corrections for the followers that start an outage with a full history (one GRU call)."""
