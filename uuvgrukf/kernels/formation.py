@@ -5,7 +5,9 @@ offset dz_i, so followers turn on concentric circles and their desired yaw diffe
 eta_id = eta_1 + d_eta_i, eta_dot_id = eta_dot_1 + d_eta_dot_i, eta_ddot_id = eta_ddot_1 + d_eta_ddot_i (Eq. 30),
 d_eta_i = [R_z(psi_1) rho_i, dz_i, 0, atan2(r rho_x, U - r rho_y)],  d_eta_dot_i = r S R_z(psi_1) rho_i,
 d_eta_ddot_i = -r^2 R_z(psi_1) rho_i (Eq. 31, r taken constant), with r = psi_dot_1 and U the leader's
-horizontal speed, both read from the (estimated) leader state.
+horizontal speed, both read from the (estimated) leader state. For a manoeuvring leader the terms of the
+plan's yaw acceleration r_dot (from the feed-forward leader acceleration, A7) are added; they vanish on the
+spiral.
 Shapes: leader state ``(..., F, 10)`` (one estimate per follower, or ``(..., 1, 10)`` shared), offsets ``(F, 3)``,
 leader acceleration ``(..., F or 1, 5)`` -> ``(..., F, 5)``.
 """
@@ -33,9 +35,14 @@ def follower_desired(
     px = c * rho_x - s * rho_y  # R_z(psi_1) rho, (..., F)
     py = s * rho_x + c * rho_y
     zero = np.zeros_like(px)
-    d_eta = np.stack([px, py, dz + zero, zero, np.arctan2(r * rho_x, U - r * rho_y)], -1)
-    d_eta_dot = np.stack([-r * py, r * px, zero, zero, zero], -1)
-    d_eta_ddot = np.stack([-r * r * px, -r * r * py, zero, zero, zero], -1)
+    a, b = r * rho_x, U - r * rho_y
+    r_dot = leader_acc[..., 4]  # the plan's yaw acceleration (A7); 0 on the spiral, where Eq. 31 holds as is
+    d_eta = np.stack([px, py, dz + zero, zero, np.arctan2(a, b)], -1)
+    # d/dt atan2(r rho_x, U - r rho_y) = r_dot U rho_x / (a^2 + b^2) and d/dt (r S R rho) = r_dot S R rho - r^2 R rho:
+    # the terms of a changing turn rate that Eq. 31 drops (r taken constant), so that followers turn with a
+    # manoeuvring leader without a heading transient at every switch
+    d_eta_dot = np.stack([-r * py, r * px, zero, zero, r_dot * U * rho_x / (a * a + b * b)], -1)
+    d_eta_ddot = np.stack([-r * r * px - r_dot * py, -r * r * py + r_dot * px, zero, zero, zero], -1)
     return eta1 + d_eta, eta1_dot + d_eta_dot, leader_acc + d_eta_ddot
 
 
