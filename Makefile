@@ -7,7 +7,7 @@ EXTRAS  ?= dev,sweep,slurm
 ARGS    ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow lint bench demo sweep paper clean
+.PHONY: help setup test test-slow lint bench demo sweep paper families clean
 DEMO_RUN  := data/runs/demo
 SWEEP_DIR := data/sweeps/loss_rate
 PAPER_RUN := data/runs/paper
@@ -57,5 +57,22 @@ paper: $(STAMP) ## the experiment=paper preset end to end (one trajectory, absol
 	$(BIN)/uuvgrukf report $(PAPER_RUN)
 	@echo "report: $(PAPER_RUN)/report/report.md"
 
+# make families (issue 10): 600-s episodes and 10 episodes per job instead of the defaults (1500 s, 20), so that
+# generate + train + the 10-job sweep finish in about 15 minutes on 2 cores; override FAM_ARGS / FAM_EPISODES
+FAM_DIR      := data/families
+FAM_PATHS    := paths.dataset=$(FAM_DIR)/leader.parquet paths.model=$(FAM_DIR)/gru.pt
+FAM_ARGS     ?= scenario.duration_s=600
+FAM_EPISODES ?= 10
+families: $(STAMP) ## mixed-family GRU, then every scenario kind x loss 0.1/0.3 x the five estimators on drawn plans
+	$(BIN)/uuvgrukf generate generate.families=[paper,lawnmower,waypoints,yoyo,random] $(FAM_PATHS) $(FAM_ARGS) hydra.run.dir=$(FAM_DIR)/logs/generate
+	$(BIN)/uuvgrukf train $(FAM_PATHS) hydra.run.dir=$(FAM_DIR)/logs/train
+	rm -rf $(FAM_DIR)/sweep
+	$(BIN)/uuvgrukf evaluate -m $(FAM_PATHS) $(FAM_ARGS) scenario=paper,lawnmower,waypoints,yoyo,random \
+		channel.loss_rate=0.1,0.3 evaluate.leader=drawn evaluate.episodes=$(FAM_EPISODES) evaluate.save_timeseries=3 \
+		"evaluate.estimators=[ideal,hold,kf,gru,gru_kf]" hydra/launcher=joblib hydra.sweep.dir=$(FAM_DIR)/sweep \
+		evaluate.progress=false
+	$(BIN)/uuvgrukf report $(FAM_DIR)/sweep
+	@echo "report: $(FAM_DIR)/sweep/report/report.md"
+
 clean: ## remove generated data (keeps .venv)
-	rm -rf data/leader.parquet data/models data/runs data/sweeps data/logs data/paper
+	rm -rf data/leader.parquet data/models data/runs data/sweeps data/logs data/paper data/families

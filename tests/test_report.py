@@ -7,6 +7,7 @@ import os
 import shutil
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -17,16 +18,16 @@ from matplotlib.image import imread
 
 from uuvgrukf.analysis import metrics as mf
 from uuvgrukf.errors import UserError
-from uuvgrukf.report import CLAIMS, run_report
+from uuvgrukf.report import CLAIMS, figure_data, manoeuvres, run_report
+from uuvgrukf.report.figure_data import SWEEP_FIGURES as SWEEP_METRICS
 
 RUN_FIGURES = {
     "fig8_ideal_errors.png", "fig9_trajectories_2d.png", "fig10_trajectories_3d.png",
     "fig11_gru_vs_gru_kf_uuv2.png", "fig11_gru_vs_gru_kf_uuv3.png", "leader_estimate.png",
+    "estimate_by_age.png",  # the spiral never manoeuvres (no onset figure); nominal spiral: Fig. 9 shows the plan
 }
-SWEEP_FIGURES = {
-    "sweep_max_position_error_m.png", "sweep_position_rmse_m.png", "sweep_position_jitter_max_m.png",
-    "sweep_settle_time_position_s.png",
-}
+SWEEP_FIGURES = {f"sweep_{name}.png" for name in SWEEP_METRICS} | {"estimate_by_age.png"}
+RUN_TABLES = {"claims.csv", "comparison.csv", "by_kind.csv", "estimate_by_age.csv"}
 
 
 def _ok(proc) -> None:
@@ -100,7 +101,7 @@ def worst_follower(metrics: pd.DataFrame, estimator: str, metric: str, quantitie
 def test_run_report_writes_every_table_and_figure(run_report_dir):
     out = run_report_dir
     assert {p.name for p in (out / "figures").iterdir()} == RUN_FIGURES
-    assert {p.name for p in (out / "tables").iterdir()} == {"claims.csv", "comparison.csv"}
+    assert {p.name for p in (out / "tables").iterdir()} == RUN_TABLES
     for png in (out / "figures").iterdir():
         assert_png_not_blank(png)
     md = (out / "report.md").read_text()
@@ -112,7 +113,8 @@ def test_run_report_writes_every_table_and_figure(run_report_dir):
     html = (out / "report.html").read_text()
     assert html.count('<img src="data:image/png;base64,') == len(RUN_FIGURES)  # self-contained
     assert "figures/" not in html.split("<h2>Files</h2>")[0]
-    assert html.count("<table>") == 2 and "<th>estimator</th>" in html and "<td>gru_kf</td>" in html
+    # claims, the comparison (formation, leader estimate, phases), paired differences, RMSE by packet age
+    assert html.count("<table>") == 6 and "<th>estimator</th>" in html and "<td>gru_kf</td>" in html
     assert "<h2>Paper claims (MATH §10)</h2>" in html and "<strong>agree</strong>" in html
     assert not list(out.rglob("*.tmp")) and not list(out.rglob("*.partial"))  # nothing half-written left
     assert not [p.name for p in out.parent.iterdir() if p.name.startswith(".report")]
@@ -141,10 +143,15 @@ def test_comparison_csv_matches_the_run_metrics(work, run_report_dir):
     assert summary["summary"]["ideal"]["realised_loss_rate"] is None
     assert summary["comparison"]["ideal"]["realised_loss_rate"] is None
     md = (run_report_dir / "report.md").read_text()
-    ideal_row = next(ln for ln in md.splitlines() if ln.startswith("| ideal |"))
-    kf_row = next(ln for ln in md.splitlines() if ln.startswith("| kf |"))
-    assert ideal_row.endswith("| – |") and not kf_row.endswith("| – |")
-    assert f"**realised loss rate** {kf_row.split(' | ')[-1][:-2]} (mean over followers" in md
+    lines = md.splitlines()
+    header = next(ln for ln in lines if ln.startswith("| estimator | max abs position error"))
+    loss = [c.strip() for c in header.split("|")].index("realised loss rate")
+
+    def cell(estimator):  # the loss-rate cell of the estimator's row in the formation table
+        return [c.strip() for c in next(ln for ln in lines if ln.startswith(f"| {estimator} |")).split("|")][loss]
+
+    assert cell("ideal") == "–" and cell("kf") != "–"
+    assert f"**realised loss rate** {cell('kf')} (mean over followers" in md
 
 
 def test_the_comparison_is_read_from_summary_json(work, run_report_dir, tmp_path):
@@ -233,7 +240,7 @@ def test_missing_estimators_are_not_measured_and_their_figures_skipped(work, tmp
     md = run_report([run], None).read_text()
     claims = pd.read_csv(run / "report" / "tables" / "claims.csv", dtype={"row": str}).set_index("row")
     assert (claims.loc[[c.row for c in CLAIMS], "verdict"] == "not measured").all()
-    assert {p.name for p in (run / "report" / "figures").iterdir()} == {"leader_estimate.png"}
+    assert {p.name for p in (run / "report" / "figures").iterdir()} == {"leader_estimate.png", "estimate_by_age.png"}
     assert "Figs. 8, 9 and 10: estimator ideal not in this run" in md and "Fig. 11: needs" in md
 
 
@@ -415,3 +422,96 @@ def test_the_report_never_replaces_results_or_foreign_files(work, tmp_path):
     assert_user_error(run_cli("report", str(run), "--out", str(tmp_path / "notes"), cwd=tmp_path),
                       "not a report directory")
     assert (tmp_path / "notes" / "todo.txt").read_text() == "keep me\n"
+
+
+@pytest.fixture(scope="module")
+def kinds_sweep(tmp_path_factory) -> Path:
+    """A sweep over two scenario kinds with drawn plans (short lawnmower legs, so the leader turns in 120 s)."""
+    cwd = tmp_path_factory.mktemp("kinds")
+    _ok(run_cli("evaluate", "-m", "debug=tiny", "scenario=paper,lawnmower", "evaluate.leader=drawn",
+                "scenario.duration_s=120", "scenario.lawnmower.leg_length_range=[40,60]", "channel.loss_rate=0.3",
+                "evaluate.estimators=[ideal,hold,kf]", "evaluate.save_timeseries=2", "hydra.sweep.dir=sweep",
+                cwd=cwd))
+    _ok(run_cli("report", "sweep", cwd=cwd))
+    return cwd / "sweep"
+
+
+def test_a_sweep_over_kinds_reports_each_kind(kinds_sweep):
+    out = kinds_sweep / "report"
+    figures = {p.name for p in (out / "figures").iterdir()}
+    per_kind = {"estimate_by_age_spiral.png", "leader_plans_spiral.png", "estimate_by_age_lawnmower.png",
+                "manoeuvre_onsets_lawnmower.png", "leader_plans_lawnmower.png"}  # the spiral never manoeuvres
+    assert figures == {f"sweep_{name}.png" for name in SWEEP_METRICS} | per_kind
+    for png in (out / "figures").iterdir():
+        assert_png_not_blank(png)
+    md = (out / "report.md").read_text()
+    for needle in ("### Scenario kind: spiral (leader: drawn)", "### Scenario kind: lawnmower (leader: drawn)",
+                   "spiral: onset figure: no manoeuvre onset after t0", "swept parameter scenario"):
+        assert needle in md, needle
+    claims = pd.read_csv(out / "tables" / "claims_by_job.csv")
+    assert claims["scenario"].unique().tolist() == ["paper"]  # the paper's claims are about its spiral
+    by_kind = pd.read_csv(out / "tables" / "by_kind.csv")
+    assert sorted(by_kind["kind"].unique()) == ["lawnmower", "spiral"] and len(by_kind) == 2 * 3
+    for _, row in by_kind.iterrows():  # the table shows what each job recorded in summary.json
+        summary = json.loads((kinds_sweep.parent / row["path"] / "summary.json").read_text())  # relative to cwd
+        for name in ("max_position_error_m", "estimate_rmse_m", "estimate_before_packet_mean_m"):
+            assert row[f"{name}_mean"] == pytest.approx(summary["comparison"][row["estimator"]][name]["mean"])
+            if row["estimator"] == "kf":
+                assert np.isnan(row[f"diff_{name}_mean"])
+            else:
+                want = summary["paired"]["differences"][row["estimator"]][name]
+                assert row[f"diff_{name}_mean"] == pytest.approx(want["mean"])
+                assert row[f"diff_{name}_ci_high"] == pytest.approx(want["ci95"][1])
+    ages = pd.read_csv(out / "tables" / "estimate_by_age.csv")
+    assert set(ages["estimator"]) == {"hold", "kf"}  # ideal never uses the link
+    summary = json.loads((kinds_sweep / "1" / "summary.json").read_text())
+    kf = ages[(ages["estimator"] == "kf") & (ages["kind"] == "lawnmower")].iloc[0]
+    assert kf["age_4_8_steps"] == summary["estimate_by_age"]["estimators"]["kf"]["4_8"]["steps"] > 0
+
+
+def test_a_run_of_another_kind_checks_no_paper_claim(kinds_sweep, tmp_path):
+    md = run_report([kinds_sweep / "1"], tmp_path / "lawnmower").read_text()
+    assert "Not checked: the paper's claims are about its spiral dive, and this run flies `lawnmower`." in md
+    assert "scenario kind `lawnmower`, leader plans `drawn`" in md
+    assert not (tmp_path / "lawnmower" / "tables" / "claims.csv").exists()
+    assert {"manoeuvre_onsets.png", "leader_plans.png", "estimate_by_age.png"} <= {
+        p.name for p in (tmp_path / "lawnmower" / "figures").iterdir()}
+
+
+def _saved(T: int, changes: list[int], every: int) -> manoeuvres.Saved:
+    """One episode, one follower, 1-s steps: d = k (the step), the follower's error 2 k, a packet every
+    ``every`` steps, commanded-rate changes at ``changes``."""
+    k = np.arange(T, dtype=float)
+    change = np.zeros((1, T), bool)
+    change[0, changes] = True
+    return manoeuvres.Saved(episodes=np.array([0]), t=k, leader=np.zeros((1, T, 3)), d=k[None, None],
+                            pos=2 * k[None, None], received=(np.arange(T) % every == 0)[None, None], change=change)
+
+
+def test_the_onset_figure_averages_windows_around_each_change():
+    tau, d, pos, n = manoeuvres.onset_windows(_saved(100, [5, 30, 60, 90], 4), t0=10.0)
+    # 5 is before t0, 90 + 32 runs past the end: the onsets 30 and 60 remain; mean d at tau = (30 + 60) / 2 + tau
+    assert n == 2 and tau[0] == manoeuvres.ONSET_WINDOW_S[0] and tau[-1] == manoeuvres.ONSET_WINDOW_S[1]
+    np.testing.assert_allclose(d, 45.0 + tau)
+    np.testing.assert_allclose(pos, 2 * (45.0 + tau))
+
+
+def test_the_age_figure_takes_percentiles_per_age_bin():
+    s = replace(_saved(400, [], 10), d=(np.arange(400) % 10).astype(float)[None, None])  # d = the packet age
+    age, median, low, high = manoeuvres.age_curve(s, t0=0.0)
+    np.testing.assert_allclose(age, np.arange(10) + 0.5)  # 40 steps per 1-s bin (>= MIN_SAMPLES)
+    np.testing.assert_allclose(median, np.arange(10))
+    np.testing.assert_allclose(low, np.arange(10)) and np.testing.assert_allclose(high, np.arange(10))
+
+
+def test_sweep_figures_get_a_panel_per_kind():
+    """A sweep of kinds x loss rates: the loss rate on the x axis, one panel per kind, a line per estimator."""
+    rows = [{"kind": kind, "channel.loss_rate": rate, "estimator": est,
+             **{f"{name}_{f}": 1.0 + rate for name in SWEEP_METRICS for f in ("mean", "ci_low", "ci_high")}}
+            for kind in ("spiral", "lawnmower") for rate in (0.1, 0.3) for est in ("kf", "gru_kf")]
+    plots = figure_data.sweep_plots(pd.DataFrame(rows), "channel.loss_rate", [], ["kf", "gru_kf"], "kind")
+    assert [p.name for p in plots] == [f"sweep_{name}" for name in SWEEP_METRICS]
+    panels = plots[0].args["panels"]
+    assert [title for title, _ in panels] == ["kind spiral", "kind lawnmower"]
+    assert [[ln[0] for ln in lines] for _, lines in panels] == [["kf", "gru_kf"]] * 2
+    np.testing.assert_array_equal(panels[0][1][0][3], [0.1, 0.3])

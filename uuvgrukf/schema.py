@@ -5,12 +5,14 @@ Its own module so that readers of evaluate output (``report``, ``api.load_run``)
 
 from __future__ import annotations
 
+from uuvgrukf.analysis.estimate import AGE_METRICS, ESTIMATE_METRICS
 from uuvgrukf.analysis.metrics import FOLLOWER_METRICS, METRICS, QUANTITIES
 
-RUN_SCHEMA_VERSION = 1
+RUN_SCHEMA_VERSION = 2  # 2: the leader-estimate, phase and packet-age metrics (analysis.estimate)
 RUN_KIND = "uuvgrukf-evaluate"
 OUTPUTS = ("timeseries.parquet", "metrics.parquet", "config.yaml", "summary.json")  # summary.json last
-METRIC_COLUMNS = ("episode", "estimator", "vehicle", "quantity", *METRICS, *FOLLOWER_METRICS)
+METRIC_COLUMNS = ("episode", "estimator", "vehicle", "quantity", *METRICS, *FOLLOWER_METRICS, *ESTIMATE_METRICS,
+                  *AGE_METRICS)  # the per-follower metrics repeat over the follower's quantity rows
 TIMESERIES_COLUMNS = (
     "episode", "estimator", "vehicle", "t", *QUANTITIES, *(f"e_{q}" for q in QUANTITIES),
     *(f"hat_{q}" for q in QUANTITIES), "yaw_cmd", "dive_cmd", "broadcast", "received",

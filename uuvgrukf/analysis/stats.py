@@ -3,6 +3,9 @@
 Per episode: combine a metric's quantities per follower (``max``, or ``norm`` = the square root of the sum of
 squares, e.g. the 3-D position RMSE from the per-axis ones), then reduce over the followers (``max`` = the worst
 follower; ``min`` for the separation; ``mean`` for the loss rate). Over episodes: :func:`episode_stats`.
+Besides: the paired difference of each estimator against ``kf`` per episode (:func:`paired`), the per-follower
+statistics (:func:`by_follower`) and the leader-estimate RMSE by packet age pooled over episodes and followers
+(:func:`estimate_by_age`).
 
 The NaN rule, everywhere: a NaN (a settling time that never came) propagates through the per-episode reduction
 (one follower that never settles makes the episode never settle); over episodes the mean and interval are those
@@ -18,12 +21,14 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from uuvgrukf.analysis.estimate import AGE_BINS, AGE_METRICS, AGE_RMSE, AGE_STEPS, ESTIMATE_METRICS, pooled_rmse
 from uuvgrukf.analysis.metrics import FOLLOWER_METRICS, METRICS, QUANTITIES
 
 POSITION = ("x", "y", "z")
 LINK_FREE = ("ideal",)  # estimators that never use the acoustic link (DESIGN §5)
-LINK_METRICS = ("realised_loss_rate",)  # metrics of the link: not defined for the LINK_FREE estimators
+LINK_METRICS = ("realised_loss_rate", *AGE_METRICS)  # of the link: not defined for the LINK_FREE estimators
 FOLLOWER_REDUCTION = {"min_separation_m": "min", "realised_loss_rate": "mean"}  # the rest: the worst (max)
+REFERENCE = "kf"  # paired differences are taken against this estimator
 
 
 @dataclass(frozen=True)
@@ -110,9 +115,10 @@ class Column:
     name: str  # key in summary.json's "comparison" and CSV column prefix
     title: str  # what it measures, with its unit
     metric: str
-    quantities: tuple[str, ...]
+    quantities: tuple[str, ...] = ("x",)  # a per-follower metric repeats over the quantities: any one serves
     over_quantities: str = "max"
     over_followers: str = "max"
+    group: str = "formation"  # formation | estimate | phases: which report table shows it
 
     @property
     def lower_is_worse(self) -> bool:  # the follower reduction says which end is the worst
@@ -127,7 +133,20 @@ COMPARISON = (
     Column("position_jitter_rms_m", "position jitter RMS (3-D) [m/step]", "jitter_rms", POSITION, "norm"),
     Column("min_separation_m", "min separation [m]", "min_separation_m", ("x",), "max", "min"),
     Column("realised_loss_rate", "realised loss rate", "realised_loss_rate", ("x",), "max", "mean"),
+    *(Column(m, title, m, group="estimate") for m, title in (
+        ("estimate_rmse_m", "leader-estimate RMSE after t0 [m]"),
+        ("estimate_max_m", "leader-estimate max error after t0 [m]"),
+        ("estimate_before_packet_mean_m", "leader-estimate error before a packet, mean [m]"),
+        ("estimate_before_packet_max_m", "leader-estimate error before a packet, max [m]"))),
+    *(Column(f"{what}_{stat}_{phase}_m", f"{label} {stat_label}, {phase_label} [m]", f"{what}_{stat}_{phase}_m",
+             group="phases")
+      for what, label in (("position", "position"), ("estimate", "leader-estimate"))
+      for stat, stat_label in (("rmse", "RMSE"), ("max", "max error"))
+      for phase, phase_label in (("steady", "steady"), ("manoeuvre", "manoeuvring"))),
 )
+COLUMNS = {c.name: c for c in COMPARISON}
+PAIRED = ("max_position_error_m", "position_rmse_m", "estimate_rmse_m", "estimate_max_m",
+          "estimate_before_packet_mean_m", "estimate_before_packet_max_m")  # paired against REFERENCE
 
 
 def comparison(metrics: pd.DataFrame, estimators: Sequence[str]) -> dict[str, dict[str, EpisodeStats | None]]:
@@ -152,9 +171,70 @@ def summarise(metrics: pd.DataFrame, estimators: Sequence[str]) -> dict:
             return None
         return episode_stats(_of(per[(metric, q)], est), FOLLOWER_REDUCTION.get(metric) == "min").to_dict()
 
+    per |= {(m, "x"): per_episode(metrics, m, ("x",)) for m in ESTIMATE_METRICS}
     for est in estimators:
         out[est] = {m: {q: stats(m, q, est) for q in QUANTITIES} for m in METRICS}
-        out[est] |= {m: stats(m, "x", est) for m in FOLLOWER_METRICS}
+        out[est] |= {m: stats(m, "x", est) for m in (*FOLLOWER_METRICS, *ESTIMATE_METRICS)}
+    return out
+
+
+def by_follower(metrics: pd.DataFrame, estimators: Sequence[str]) -> dict:
+    """summary.json's ``"followers"``: per estimator, follower (``"UUV2"``, ...) and per-follower metric
+    (separation, loss rate, :data:`estimate.ESTIMATE_METRICS`), the statistics over episodes."""
+    rows = metrics.loc[metrics["quantity"].astype(str) == "x"]
+    names = [m for m in (*FOLLOWER_METRICS, *ESTIMATE_METRICS) if m in rows.columns]
+    out: dict = {}
+    for est in estimators:
+        mine = rows.loc[rows["estimator"].astype(str) == est]
+        out[est] = {f"UUV{int(v) + 1}": {m: episode_stats(f.sort_values("episode")[m]).to_dict() if applies(m, est)
+                                         else None for m in names}
+                    for v, f in mine.groupby("vehicle", sort=True)}
+    return out
+
+
+def paired(metrics: pd.DataFrame, estimators: Sequence[str], reference: str = REFERENCE
+           ) -> dict[str, dict[str, EpisodeStats]]:
+    """Per estimator (the reference left out) and :data:`PAIRED` column, the statistics over episodes of the
+    paired difference estimator - reference (same episode, same loss masks); empty without the reference. An
+    episode where either side is NaN is NaN (``n_nan``)."""
+    if reference not in estimators:
+        return {}
+    out: dict[str, dict[str, EpisodeStats]] = {}
+    for name in PAIRED:
+        c = COLUMNS[name]
+        per = per_episode(metrics, c.metric, c.quantities, c.over_quantities, c.over_followers)
+        ref = _of(per, reference)
+        for est in estimators:
+            if est != reference:
+                mine = _of(per, est)
+                out.setdefault(est, {})[name] = episode_stats(mine - ref.reindex(mine.index))
+    return out
+
+
+def paired_summary(metrics: pd.DataFrame, estimators: Sequence[str], reference: str = REFERENCE) -> dict:
+    """summary.json's ``"paired"``: the reference and :func:`paired` as plain dicts."""
+    return {"reference": reference if reference in estimators else None,
+            "differences": {est: {k: s.to_dict() for k, s in cols.items()}
+                            for est, cols in paired(metrics, estimators, reference).items()}}
+
+
+def estimate_by_age(metrics: pd.DataFrame, estimators: Sequence[str]) -> dict:
+    """summary.json's ``"estimate_by_age"``: per estimator, the leader-estimate RMSE in each packet-age bin
+    (:data:`estimate.AGE_BINS`) pooled over every step after t0 of every episode and follower, with the step
+    count and the number of episodes contributing; None for the estimators that never use the link."""
+    rows = metrics.loc[metrics["quantity"].astype(str) == "x"]
+    out: dict = {"bins_s": [[lo, hi if math.isfinite(hi) else None] for _, lo, hi in AGE_BINS], "estimators": {}}
+    for est in estimators:
+        mine = rows.loc[rows["estimator"].astype(str) == est]
+        if not applies(AGE_RMSE[0], est):
+            out["estimators"][est] = None
+            continue
+        cells = {}
+        for (name, _, _), r, n in zip(AGE_BINS, AGE_RMSE, AGE_STEPS, strict=True):
+            rmse, steps = pooled_rmse(mine[r], mine[n])
+            cells[name] = {"rmse_m": rmse, "steps": steps,
+                           "episodes": int(mine.loc[mine[n] > 0, "episode"].nunique())}
+        out["estimators"][est] = cells
     return out
 
 

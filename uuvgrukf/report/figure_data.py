@@ -18,7 +18,9 @@ from uuvgrukf.config import ESTIMATORS
 from uuvgrukf.kernels.kinematics import wrap_angle
 from uuvgrukf.report import figures
 
-SWEEP_FIGURES = ("max_position_error_m", "position_rmse_m", "position_jitter_max_m", "settle_time_position_s")
+SWEEP_FIGURES = ("max_position_error_m", "position_rmse_m", "position_jitter_max_m", "settle_time_position_s",
+                 "estimate_rmse_m", "estimate_max_m", "estimate_before_packet_mean_m", "position_rmse_manoeuvre_m",
+                 "estimate_rmse_manoeuvre_m")
 GRU_NAMES = {"gru": "GRU-only", "gru_kf": "GRU-KF"}
 
 
@@ -156,9 +158,11 @@ def is_numeric(values: Sequence[object]) -> bool:
     return all(_number(v) is not None for v in values)
 
 
-def sweep_plots(combined: pd.DataFrame, key: str, others: list[str], estimators: list[str]) -> list[Plot]:
+def sweep_plots(combined: pd.DataFrame, key: str, others: list[str], estimators: list[str],
+                facet: str | None = None) -> list[Plot]:
     """Each main comparison metric against ``key`` (``combined``: the comparison frames of all jobs, with a
-    column per varying parameter); one line per estimator and combination of the ``others``' values."""
+    column per varying parameter); one line per estimator and combination of the ``others``' values, one panel
+    per value of the ``facet`` column (e.g. the scenario kind) when it has several."""
     xs = combined[key].tolist()
     ticks = None
     if is_numeric(xs):
@@ -172,21 +176,27 @@ def sweep_plots(combined: pd.DataFrame, key: str, others: list[str], estimators:
         variants = list(dict.fromkeys(frame["_variant"]))
     else:
         frame, variants = frame.assign(_variant=""), [""]
+    facets = list(dict.fromkeys(frame[facet])) if facet and frame[facet].nunique() > 1 else [None]
     titles = {c.name: c.title for c in COMPARISON}
     plots = []
     for name in SWEEP_FIGURES:
-        lines = []
-        for est in estimators:
-            for i, variant in enumerate(variants):
-                g = frame[(frame["estimator"] == est) & (frame["_variant"] == variant)].sort_values("_x")
-                if g.empty:
-                    continue
-                label = est + (f" ({', '.join(others)} = {variant})" if others else "")
-                lines.append((label, est, i, g["_x"].to_numpy(), g[f"{name}_mean"].to_numpy(float),
-                              g[f"{name}_ci_low"].to_numpy(float), g[f"{name}_ci_high"].to_numpy(float)))
+        panels = []
+        for value in facets:
+            part = frame if value is None else frame[frame[facet] == value]
+            lines = []
+            for est in estimators:
+                for i, variant in enumerate(variants):
+                    g = part[(part["estimator"] == est) & (part["_variant"] == variant)].sort_values("_x")
+                    if g.empty:
+                        continue
+                    label = est + (f" ({', '.join(others)} = {variant})" if others else "")
+                    lines.append((label, est, i, g["_x"].to_numpy(), g[f"{name}_mean"].to_numpy(float),
+                                  g[f"{name}_ci_low"].to_numpy(float), g[f"{name}_ci_high"].to_numpy(float)))
+            panels.append(("" if value is None else f"{facet} {value}", lines))
+        per = f", one panel per {facet}" if facets != [None] else ""
         plots.append(Plot(f"sweep_{name}", figures.sweep_metric,
-                          {"lines": lines, "x_label": key, "y_label": titles[name],
+                          {"panels": panels, "x_label": key, "y_label": titles[name],
                            "title": f"{titles[name]} against {key}", "x_ticks": ticks},
                           f"{titles[name]} against {key}: mean over episodes of the worst follower, one line per "
-                          f"estimator, band = 95 % interval."))
+                          f"estimator{per}, band = 95 % interval."))
     return plots

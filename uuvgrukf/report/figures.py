@@ -1,4 +1,5 @@
-"""Report figures (MATH §10: Figs. 8-11, the leader estimate, metric-vs-parameter sweeps).
+"""Report figures (MATH §10: Figs. 8-11, the leader estimate, metric-vs-parameter sweeps; issue 10: the
+leader-estimate error by packet age and around manoeuvre onsets, the leader's plans).
 
 Plain arrays in, one PNG out, written atomically. matplotlib is imported inside the functions (object API,
 Agg canvas, no pyplot state) so that importing this module and ``uuvgrukf --help`` stay fast.
@@ -143,30 +144,131 @@ def leader_estimate(path: Path, t: np.ndarray, curves: Sequence[tuple[str, np.nd
     return _save(fig, path)
 
 
-def sweep_metric(path: Path, lines: Sequence[tuple[str, str, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
-                 x_label: str, y_label: str, title: str, x_ticks: Sequence[str] | None = None) -> Path:
-    """One metric against the swept parameter. ``lines`` are (label, estimator, variant, x, mean, ci_low,
-    ci_high): colour by estimator, line style by variant (the other varying parameters), each line with its
-    95 % band; ``x_ticks`` labels categorical x positions 0, 1, ..."""
-    fig = _figure(7.5, 5, left=0.12, bottom=0.13, top=0.9, right=0.97)
-    ax = fig.subplots()
-    means = np.concatenate([np.asarray(ln[4], float) for ln in lines]) if lines else np.array([])
-    means = means[np.isfinite(means)]
-    log_y = bool(means.size) and means.min() > 0 and means.max() / means.min() > 100
-    floor = 0.5 * means.min() if log_y else -np.inf  # a band below zero cannot be drawn on a log axis
+def _positive(v: np.ndarray) -> np.ndarray:
+    """``v`` with the values a log axis cannot show (<= 0) as NaN (ideal's estimate error is exactly 0)."""
+    v = np.asarray(v, float)
+    return np.where(v > 0, v, np.nan)
+
+
+def _row(n: int, width: float, height: float, rows: int = 1):
+    """A figure of ``rows`` x ``n`` panels sharing the y axis of each row (margins in inches, so that labels
+    fit whatever the size)."""
+    w, h = min(width * n, 22), height * rows + 0.9
+    fig = _figure(w, h, left=0.8 / w, right=1 - 0.15 / w, bottom=0.55 / h, top=1 - 1.0 / h, wspace=0.08,
+                  hspace=0.3)
+    return fig, np.asarray(fig.subplots(rows, n, sharey="row", squeeze=False))
+
+
+def _legend_and_title(fig, ax, title: str) -> None:
+    """The title at the top left, the legend of ``ax`` in a row under it."""
+    handles, labels = ax.get_legend_handles_labels()
+    fig.suptitle(title, fontsize=11, x=0.01, y=0.995, ha="left", va="top")
+    fig.legend(handles, labels, loc="upper left", bbox_to_anchor=(0.0, 1 - 0.3 / fig.get_figheight()),
+               ncols=min(len(labels), 6), fontsize=8, frameon=False)
+
+
+def error_by_age(path: Path, panels: Sequence[tuple[str, Sequence[tuple[str, np.ndarray, np.ndarray, np.ndarray,
+                 np.ndarray]]]], edges: Sequence[float], title: str) -> Path:
+    """Leader-estimate error against the packet age: per panel (title, curves), a curve is (estimator, age,
+    median, low, high), drawn as the median and its band on a log axis; ``edges`` marked as dashed lines."""
+    fig, axes = _row(len(panels), 6, 4.8)
+    for ax, (name, lines) in zip(axes[0], panels, strict=True):
+        for i, (est, age, med, lo, hi) in enumerate(lines):
+            color = ESTIMATOR_COLORS.get(est, f"C{i % 10}")
+            ax.plot(age, _positive(med), marker=".", linewidth=1.2, color=color, label=est)
+            ax.fill_between(age, _positive(lo), _positive(hi), color=color, alpha=0.15, linewidth=0)
+        for x in edges:
+            ax.axvline(x, color="0.5", linewidth=0.6, linestyle="--")
+        ax.set_yscale("log")
+        ax.set_xlabel("time since the last received packet [s]", fontsize=8)
+        ax.set_title(name, fontsize=9)
+        ax.grid(alpha=0.3, which="both")
+        ax.tick_params(labelsize=7)
+    axes[0, 0].set_ylabel("leader-estimate error [m]", fontsize=8)
+    _legend_and_title(fig, axes[0, 0], title)
+    return _save(fig, path)
+
+
+def onset_errors(path: Path, panels: Sequence[tuple[str, Sequence[tuple[str, np.ndarray, np.ndarray, np.ndarray]],
+                 int]], title: str) -> Path:
+    """Errors around manoeuvre onsets: per panel (title, curves, onsets), a curve is (estimator, tau, mean
+    leader-estimate error, mean follower position error); top row the estimate, bottom row the follower."""
+    fig, axes = _row(len(panels), 6, 3.6, rows=2)
+    for c, (name, lines, n) in enumerate(panels):
+        for i, (est, tau, d, pos) in enumerate(lines):
+            color = ESTIMATOR_COLORS.get(est, f"C{i % 10}")
+            axes[0, c].plot(tau, _positive(d), linewidth=1.1, color=color, label=est)
+            axes[1, c].plot(tau, _positive(pos), linewidth=1.1, color=color, label=est)
+        axes[0, c].set_title(f"{name} ({n} onsets)", fontsize=9)
+        axes[1, c].set_xlabel("time from the onset [s]", fontsize=8)
+        for ax in axes[:, c]:
+            ax.axvline(0.0, color="0.4", linewidth=0.8)
+            ax.set_yscale("log")
+            ax.grid(alpha=0.3, which="both")
+            ax.tick_params(labelsize=7)
+    axes[0, 0].set_ylabel("leader-estimate error [m]", fontsize=8)
+    axes[1, 0].set_ylabel("follower position error [m]", fontsize=8)
+    _legend_and_title(fig, axes[0, 0], title)
+    return _save(fig, path)
+
+
+def leader_plans(path: Path, tracks: Sequence[tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
+                 title: str) -> Path:
+    """The leader's trajectory per episode, ``tracks`` (label, t, north x, east y, depth z): left north-east
+    (east horizontal), right depth against time (down is down)."""
+    fig = _figure(13, 5.5, left=0.07, right=0.98, bottom=0.1, top=0.88, wspace=0.22)
+    ax_xy, ax_z = fig.subplots(1, 2)
+    for label, t, x, y, z in tracks:
+        (line,) = ax_xy.plot(y, x, linewidth=1.0, label=label)
+        ax_xy.plot(y[:1], x[:1], "o", color=line.get_color(), markersize=4)
+        ax_z.plot(t, z, linewidth=1.0, color=line.get_color(), label=label)
+    ax_xy.set_xlabel("east y [m]")
+    ax_xy.set_ylabel("north x [m]")
+    ax_xy.set_aspect("equal", adjustable="datalim")
+    ax_z.set_xlabel("t [s]")
+    ax_z.set_ylabel("depth z [m]")
+    ax_z.invert_yaxis()
+    for ax in (ax_xy, ax_z):
+        ax.grid(alpha=0.3)
+    ax_xy.legend(fontsize=8, title="o start", title_fontsize=8)
+    fig.suptitle(title, fontsize=11, x=0.01, ha="left")
+    return _save(fig, path)
+
+
+def sweep_metric(path: Path, panels: Sequence[tuple[str, Sequence[tuple[str, str, int, np.ndarray, np.ndarray,
+                 np.ndarray, np.ndarray]]]], x_label: str, y_label: str, title: str,
+                 x_ticks: Sequence[str] | None = None) -> Path:
+    """One metric against the swept parameter, one panel per (title, lines) (e.g. per scenario kind). ``lines``
+    are (label, estimator, variant, x, mean, ci_low, ci_high): colour by estimator, line style by variant (the
+    other varying parameters), each line with its 95 % band; ``x_ticks`` labels categorical x positions 0, 1, ...
+    A log axis when the positive means span more than a factor 100 (values <= 0 are then not drawn)."""
+    fig, axes = _row(len(panels), 7.5 if len(panels) == 1 else 4.4, 5)
+    means = np.concatenate([np.asarray(ln[4], float) for _, lines in panels for ln in lines] or [np.array([])])
+    means = means[np.isfinite(means) & (means > 0)]
+    log_y = bool(means.size) and means.max() / means.min() > 100
     styles = ("-", "--", ":", "-.")
-    for i, (label, estimator, variant, x, mean, lo, hi) in enumerate(lines):
-        color = ESTIMATOR_COLORS.get(estimator, f"C{i % 10}")
-        ax.plot(x, mean, marker="o", markersize=4, linewidth=1.2, label=label, color=color,
-                linestyle=styles[variant % len(styles)])
-        ax.fill_between(x, np.maximum(lo, floor), hi, color=color, alpha=0.15, linewidth=0)
-    if log_y:
-        ax.set_yscale("log")  # e.g. hold's metres next to the KF's centimetres
-    if x_ticks is not None:
-        ax.set_xticks(range(len(x_ticks)), list(x_ticks), rotation=20, fontsize=8)
-    ax.set_xlabel(x_label)
-    ax.set_ylabel(y_label)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    ax.set_title(title, fontsize=10)
+    for ax, (name, lines) in zip(axes[0], panels, strict=True):
+        for i, (label, estimator, variant, x, mean, lo, hi) in enumerate(lines):
+            color = ESTIMATOR_COLORS.get(estimator, f"C{i % 10}")
+            show = _positive if log_y else np.asarray
+            ax.plot(x, show(mean), marker="o", markersize=4, linewidth=1.2, label=label, color=color,
+                    linestyle=styles[variant % len(styles)])
+            low = np.maximum(lo, 0.5 * means.min()) if log_y else lo  # a band below zero cannot be drawn on a log axis
+            ax.fill_between(x, show(low), show(hi), color=color, alpha=0.15, linewidth=0)
+        if log_y:
+            ax.set_yscale("log")  # e.g. hold's metres next to the KF's centimetres
+        if x_ticks is not None:
+            ax.set_xticks(range(len(x_ticks)), list(x_ticks), rotation=20, fontsize=8)
+        elif lines and len(xs := np.unique(np.concatenate([ln[3] for ln in lines]))) <= 8:
+            ax.set_xticks(xs)  # a few swept values: tick exactly those
+        ax.set_xlabel(x_label)
+        ax.grid(alpha=0.3)
+        if name:
+            ax.set_title(name, fontsize=9)
+    axes[0, 0].set_ylabel(y_label)
+    if len(panels) == 1:
+        axes[0, 0].legend(fontsize=7)
+        axes[0, 0].set_title(title, fontsize=10)
+    else:
+        _legend_and_title(fig, axes[0, 0], title)
     return _save(fig, path)

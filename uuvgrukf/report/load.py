@@ -50,6 +50,30 @@ class Run:
     def out_of_distribution(self) -> list[str]:
         return [str(s) for s in self.summary.get("out_of_distribution") or []]
 
+    @property
+    def kind(self) -> str:
+        """The scenario kind the run flew (summary.json, else its config; ``spiral`` before there were kinds)."""
+        recorded = (self.summary.get("scenario") or {}).get("kind")
+        return str(recorded or (self.config.get("scenario") or {}).get("kind") or "spiral")
+
+    @property
+    def leader(self) -> str:
+        """``nominal`` (every episode flies the scenario's plan) or ``drawn`` (a plan per episode)."""
+        recorded = (self.summary.get("scenario") or {}).get("leader")
+        return str(recorded or (self.config.get("evaluate") or {}).get("leader") or "nominal")
+
+    def paired(self) -> dict[str, dict[str, stats.EpisodeStats]]:
+        """summary.json's paired differences against ``kf``; else :func:`stats.paired` on metrics.parquet."""
+        recorded = (self.summary.get("paired") or {}).get("differences")
+        if not isinstance(recorded, dict):
+            return stats.paired(self.metrics, self.estimators)
+        return {est: {k: stats.EpisodeStats.from_dict(v) for k, v in cols.items()} for est, cols in recorded.items()}
+
+    def estimate_by_age(self) -> dict:
+        """summary.json's leader-estimate RMSE by packet age; else :func:`stats.estimate_by_age`."""
+        recorded = self.summary.get("estimate_by_age")
+        return recorded if isinstance(recorded, dict) else stats.estimate_by_age(self.metrics, self.estimators)
+
     def comparison(self) -> dict[str, dict[str, stats.EpisodeStats | None]]:
         """summary.json's estimator comparison; a summary written before evaluate recorded it gets the same
         reduction (:func:`stats.comparison`) applied to metrics.parquet."""
@@ -143,8 +167,8 @@ def _load_failed(path: Path) -> Failed:
     return Failed(path, str(data.get("job", path.name)), overrides, str(data["error"]))
 
 
-def read_timeseries(run: Run) -> pd.DataFrame:
-    """The first saved episode of the run's timeseries (empty when none was saved)."""
+def read_saved(run: Run, columns: Sequence[str] = TIMESERIES_COLUMNS) -> pd.DataFrame:
+    """``columns`` of every saved episode of the run's timeseries, in evaluate's row order (empty when none)."""
     import pyarrow.parquet as pq
 
     path = run.path / "timeseries.parquet"
@@ -153,7 +177,12 @@ def read_timeseries(run: Run) -> pd.DataFrame:
             return pd.DataFrame()
     except Exception:  # unreadable: let _read_parquet say so
         pass
-    frame = _read_parquet(path, TIMESERIES_COLUMNS, TIMESERIES_COLUMNS)
+    return _read_parquet(path, TIMESERIES_COLUMNS, columns)
+
+
+def read_timeseries(run: Run) -> pd.DataFrame:
+    """The first saved episode of the run's timeseries (empty when none was saved)."""
+    frame = read_saved(run)
     if frame.empty:
         return frame
     first = frame["episode"].min()

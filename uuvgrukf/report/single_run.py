@@ -9,7 +9,7 @@ from uuvgrukf.analysis.metrics import QUANTITIES
 from uuvgrukf.analysis.stats import LINK_FREE
 from uuvgrukf.config import GRU_ESTIMATORS
 from uuvgrukf.report import claims as C
-from uuvgrukf.report import figure_data, output, tables
+from uuvgrukf.report import figure_data, kinds, output, tables
 from uuvgrukf.report.document import Doc, fmt, fmt_stats
 from uuvgrukf.report.load import Job, Run, read_model_card, read_timeseries
 
@@ -85,6 +85,8 @@ def _header(doc: Doc, run: Run, comparison: dict, card: dict | None, card_where:
         f"results of uuvgrukf {s.get('version')} (report by {__version__}), seed {s.get('seed')}, "
         f"**{s.get('episodes')} episodes** (Monte Carlo loss realisations), {s.get('steps')} steps of "
         f"dt = {s.get('dt')} s ({(cfg.get('scenario') or {}).get('duration_s')} s)",
+        f"scenario kind `{run.kind}`, leader plans `{run.leader}` (nominal: every episode flies the scenario's "
+        f"plan; drawn: each episode its own)",
         f"estimators: {', '.join(run.estimators)}",
         f"overrides: {' '.join(f'`{o}`' for o in run.overrides) or 'none'}",
         f"channel: {_channel_text(s.get('channel') or cfg.get('channel') or {})}; "
@@ -102,6 +104,17 @@ def _header(doc: Doc, run: Run, comparison: dict, card: dict | None, card_where:
               "compare anyway; read them with that in mind.")
 
 
+def _claims(doc: Doc, outs: output.ReportDir, results: list[C.ClaimResult]) -> None:
+    doc.p(f"Per episode the worst follower, then the mean and 95 % interval over episodes. Verdicts: a bound "
+          f"(< or ≤) agrees when every episode meets it (the worst episode is shown); a value agrees when the "
+          f"mean is within ±{100 * C.REL_TOL:.0f} % of the paper's; rows marked * are measurable proxies for "
+          f"qualitative claims. Rows 7, 8 (set-up) and the rest of 14 and 18 are qualitative: see the figures.")
+    claims = tables.claims_table(results)
+    outs.table(claims)
+    doc.table(claims)
+    doc.p(", ".join(f"{n} {v}" for v, n in C.verdict_counts(results).items()) + ".")
+
+
 def report_run(run: Run, target: Path) -> Path:
     """Write the single-run report of ``run`` into ``target``; returns the path of ``report.md``."""
     card, card_where = read_model_card(run)
@@ -116,25 +129,26 @@ def report_run(run: Run, target: Path) -> Path:
 
         m = run.config["metrics"]
         doc.h(2, "Paper claims (MATH §10)")
-        doc.p(f"Per episode the worst follower, then the mean and 95 % interval over episodes. Verdicts: a bound "
-              f"(< or ≤) agrees when every episode meets it (the worst episode is shown); a value agrees when the "
-              f"mean is within ±{100 * C.REL_TOL:.0f} % of the paper's; rows marked * are measurable proxies for "
-              f"qualitative claims. Rows 7, 8 (set-up) and the rest of 14 and 18 are qualitative: see the figures.")
-        results = C.claims(run, card, card_where)
-        claims = tables.claims_table(results)
-        outs.table(claims)
-        doc.table(claims)
-        doc.p(", ".join(f"{n} {v}" for v, n in C.verdict_counts(results).items()) + ".")
+        if run.kind == "spiral":
+            _claims(doc, outs, C.claims(run, card, card_where))
+        else:
+            doc.p(f"Not checked: the paper's claims are about its spiral dive, and this run flies `{run.kind}`.")
 
         doc.h(2, "Estimator comparison")
-        table = tables.comparison_table(comparison)
-        outs.table(table)
-        doc.table(table)
+        for i, (heading, table) in enumerate(tables.comparison_tables(comparison)):
+            if table.name:
+                outs.table(table)
+            doc.p(f"**{heading}**" + (" (all columns in `tables/comparison.csv`)" if i == 0 else ""))
+            doc.table(table)
         doc.p(f"Mean [95 % interval] over {run.summary.get('episodes')} episodes of the worst follower (max over "
               f"x, y, z; RMSE and jitter RMS as the 3-D norm of the per-axis values). The position settling band "
               f"is {m.get('band_position')} m for ideal and {m.get('band_position_loss')} m for the others; "
               f"\"never\" counts episodes still outside the band at the end; the loss rate is \"–\" for "
-              f"{', '.join(LINK_FREE)}, which never uses the link.")
+              f"{', '.join(LINK_FREE)}, which never uses the link. Leader estimate: the 3-D distance between the "
+              f"leader position a follower used and the true one, after t0; \"before a packet\" is that error at "
+              f"the step before each received broadcast. A phase without steps after t0 (a spiral never "
+              f"manoeuvres) is \"never\".")
+        kinds.write(doc, outs, [({}, run)], [], 2)
 
         doc.h(2, "Figures")
         for plot in plots:

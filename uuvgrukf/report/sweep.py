@@ -15,12 +15,13 @@ import yaml
 
 from uuvgrukf import __version__
 from uuvgrukf.report import claims as C
-from uuvgrukf.report import figure_data, output, tables
+from uuvgrukf.report import figure_data, kinds, output, tables
 from uuvgrukf.report.document import Doc
 from uuvgrukf.report.load import Failed, Job, Run, read_model_card
 from uuvgrukf.report.single_run import out_of_distribution, rgru_text
 
 DEFAULT_SWEEP_KEY = "channel.loss_rate"
+KIND_KEYS = ("scenario", "scenario.kind")  # overrides that choose the scenario kind: the figures' panels
 
 
 def _parse_override(text: str) -> tuple[str, str] | None:
@@ -107,18 +108,25 @@ def _common_root(jobs: Sequence[Job]) -> Path | None:
     return root.parent if len(jobs) == 1 else root
 
 
-def _job_tables(runs: list[Run], params: list[str], root: Path | None) -> tuple[tables.Table, pd.DataFrame]:
-    """The comparison of every job (one table) and the claims of every job (a frame)."""
+def _meta(j: Run, params: list[str], root: Path | None) -> dict[str, object]:
+    return {"job": _label(j, root), "path": str(j.path)} | {k: job_value(j, k) for k in params}
+
+
+def _job_tables(runs: list[Run], params: list[str], root: Path | None
+                ) -> tuple[list[tuple[str, tables.Table]], pd.DataFrame]:
+    """The comparison of every job (one CSV, a Markdown table per column group) and the claims of every job
+    that flies the paper's spiral (a frame; the claims are about it)."""
     comparisons, claim_frames = [], []
     for j in runs:
-        meta = {"job": _label(j, root), "path": str(j.path)} | {k: job_value(j, k) for k in params}
-        comparisons.append(tables.with_columns(tables.comparison_frame(j.comparison()), meta))
-        card, where = read_model_card(j)
-        claim_frames.append(tables.with_columns(tables.claims_frame(C.claims(j, card, where)), meta))
-    columns = [("job", tables.text("job")), *((k, tables.text(k)) for k in params),
-               ("estimator", tables.text("estimator")), *tables.COMPARISON_CELLS]
-    comparison = tables.Table("comparison_by_job", pd.concat(comparisons, ignore_index=True), columns)
-    return comparison, pd.concat(claim_frames, ignore_index=True)
+        meta = _meta(j, params, root)
+        comparisons.append(tables.with_columns(tables.comparison_frame(j.comparison()), {"kind": j.kind} | meta))
+        if j.kind == "spiral":
+            card, where = read_model_card(j)
+            claim_frames.append(tables.with_columns(tables.claims_frame(C.claims(j, card, where)), meta))
+    front = [("job", tables.text("job")), *((k, tables.text(k)) for k in params),
+             ("estimator", tables.text("estimator"))]
+    comparison = tables.grouped("comparison_by_job", pd.concat(comparisons, ignore_index=True), front)
+    return comparison, pd.concat(claim_frames, ignore_index=True) if claim_frames else pd.DataFrame()
 
 
 def _verdicts_table(claims: pd.DataFrame, params: list[str]) -> tables.Table:
@@ -144,8 +152,10 @@ def report_sweep(jobs: list[Job], target: Path, dirs: Sequence[Path]) -> Path:
         return f"job {_label(j, root)} ({' '.join(shown)})" if shown else f"job {_label(j, root)}"
 
     comparison, claims = _job_tables(runs, params, root)
+    frame = comparison[0][1].frame
     estimators = list(dict.fromkeys(e for r in runs for e in r.estimators))
-    plots = figure_data.sweep_plots(comparison.frame, key, [k for k in varying if k != key], estimators)
+    others = [k for k in varying if k != key and not (key not in KIND_KEYS and k in KIND_KEYS)]
+    plots = figure_data.sweep_plots(frame, key, others, estimators, None if key in KIND_KEYS else "kind")
     title = f"uuvgrukf sweep report: {', '.join(str(d) for d in dirs)}"
     first = runs[0]
     with output.building(target, dirs) as outs:
@@ -168,19 +178,27 @@ def report_sweep(jobs: list[Job], target: Path, dirs: Sequence[Path]) -> Path:
             outs.table(tables.Table("failed_jobs", pd.DataFrame(
                 [{"job": _label(j, root), "path": str(j.path), "overrides": " ".join(j.overrides), "error": j.error}
                  for j in failed]), []))
-        outs.table(comparison)
-        outs.table(tables.Table("claims_by_job", claims, []))
+        outs.table(comparison[0][1])
 
         doc.h(2, f"Metrics against {key}")
         for plot in plots:
             doc.img(outs.figure(plot), plot.caption)
         doc.h(2, "Estimator comparison per job")
-        doc.table(comparison)
-        doc.p("Mean [95 % interval] over episodes of the worst follower, as in a single-run report.")
+        for heading, table in comparison:
+            doc.p(f"**{heading}**")
+            doc.table(table)
+        doc.p("Mean [95 % interval] over episodes of the worst follower, as in a single-run report; every column "
+              "in `tables/comparison_by_job.csv`.")
+        doc.h(2, "Per scenario kind")
+        kinds.write(doc, outs, [(_meta(r, params, root), r) for r in runs], ["job", *params], 3)
         doc.h(2, "Paper claims per job")
-        doc.table(_verdicts_table(claims, params))
-        doc.p("Row by row in `tables/claims_by_job.csv`; a single-run report on a job directory shows them in "
-              "full.")
+        if claims.empty:
+            doc.p("Not checked: no job flies the paper's spiral (the claims are about it).")
+        else:
+            outs.table(tables.Table("claims_by_job", claims, []))
+            doc.table(_verdicts_table(claims, params))
+            doc.p("Row by row in `tables/claims_by_job.csv`, for the jobs that fly the paper's spiral; a "
+                  "single-run report on a job directory shows them in full.")
         doc.h(2, "Files")
         doc.ul([f"`{p}`" for p in sorted(outs.written)])
         outs.write_document(doc, title)

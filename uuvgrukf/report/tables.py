@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import pandas as pd
 
-from uuvgrukf.analysis.stats import COMPARISON, EpisodeStats
+from uuvgrukf.analysis.estimate import AGE_BINS, age_label
+from uuvgrukf.analysis.stats import COMPARISON, PAIRED, REFERENCE, EpisodeStats
 from uuvgrukf.report.claims import TRAINING, ClaimResult
 from uuvgrukf.report.document import fmt, fmt_stats
 
@@ -74,18 +75,83 @@ def with_columns(frame: pd.DataFrame, values: Mapping[str, object]) -> pd.DataFr
     return pd.concat([front, frame], axis=1)
 
 
-COMPARISON_CELLS: list[tuple[str, Cell]] = [(c.title, stats_cell(c.name)) for c in COMPARISON]
+GROUPS = {"formation": "Formation", "estimate": "Leader estimate",
+          "phases": "Steady and manoeuvring phases (manoeuvring: a commanded rate changed within the last "
+                    "broadcast period)"}
+
+
+def group_cells(group: str) -> list[tuple[str, Cell]]:
+    return [(c.title, stats_cell(c.name)) for c in COMPARISON if c.group == group]
 
 
 def comparison_frame(table: Mapping[str, Mapping[str, EpisodeStats | None]]) -> pd.DataFrame:
-    """One row per estimator, the :data:`stats.COMPARISON` columns (from summary.json's ``comparison``)."""
-    rows = [{"estimator": est} | {k: v for c in COMPARISON for k, v in stats_columns(c.name, cols[c.name]).items()}
+    """One row per estimator, the :data:`stats.COMPARISON` columns (from summary.json's ``comparison``; a
+    column the run did not record is empty)."""
+    rows = [{"estimator": est} | {k: v for c in COMPARISON
+                                  for k, v in stats_columns(c.name, (cols or {}).get(c.name)).items()}
             for est, cols in table.items()]
     return _counts_as_int(pd.DataFrame(rows))
 
 
-def comparison_table(table: Mapping[str, Mapping[str, EpisodeStats | None]]) -> Table:
-    return Table("comparison", comparison_frame(table), [("estimator", text("estimator")), *COMPARISON_CELLS])
+def grouped(name: str, frame: pd.DataFrame, front: Sequence[tuple[str, Cell]]) -> list[tuple[str, Table]]:
+    """(group title, table) per :data:`GROUPS`, all on ``frame``: the first is ``tables/<name>.csv`` (every
+    column), the others only render their group's columns."""
+    return [(title, Table(name if i == 0 else None, frame, [*front, *group_cells(group)]))
+            for i, (group, title) in enumerate(GROUPS.items())]
+
+
+def comparison_tables(table: Mapping[str, Mapping[str, EpisodeStats | None]]) -> list[tuple[str, Table]]:
+    return grouped("comparison", comparison_frame(table), [("estimator", text("estimator"))])
+
+
+PAIRED_LABELS = {"max_position_error_m": "max position error [m]", "position_rmse_m": "position RMSE [m]",
+                 "estimate_rmse_m": "estimate RMSE [m]", "estimate_max_m": "estimate max [m]",
+                 "estimate_before_packet_mean_m": "before a packet, mean [m]",
+                 "estimate_before_packet_max_m": "before a packet, max [m]"}  # short headers of PAIRED
+
+
+def paired_frame(comparison: Mapping[str, Mapping[str, EpisodeStats | None]],
+                 paired: Mapping[str, Mapping[str, EpisodeStats]]) -> pd.DataFrame:
+    """Per estimator, each :data:`stats.PAIRED` metric (``<name>_*``) and its paired difference against kf
+    (``diff_<name>_*``; empty for kf itself and where the run has no kf)."""
+    rows = []
+    for est, cols in comparison.items():
+        row: dict[str, object] = {"estimator": est}
+        for name in PAIRED:
+            row |= stats_columns(name, (cols or {}).get(name))
+            row |= stats_columns(f"diff_{name}", (paired.get(est) or {}).get(name))
+        rows.append(row)
+    return _counts_as_int(pd.DataFrame(rows))
+
+
+def paired_cells() -> list[tuple[str, Cell]]:
+    cells: list[tuple[str, Cell]] = []
+    for name in PAIRED:
+        label = PAIRED_LABELS.get(name, name)
+        cells += [(label, stats_cell(name)), (f"− {REFERENCE}", stats_cell(f"diff_{name}"))]
+    return cells
+
+
+def age_frame(by_age: Mapping) -> pd.DataFrame:
+    """Per estimator that uses the link, the pooled leader-estimate RMSE, steps and episodes per age bin."""
+    rows = []
+    for est, cells in (by_age.get("estimators") or {}).items():
+        if cells is None:
+            continue
+        row: dict[str, object] = {"estimator": est}
+        for name, _, _ in AGE_BINS:
+            c = cells.get(name) or {}
+            row |= {f"age_{name}_rmse_m": c.get("rmse_m", math.nan), f"age_{name}_steps": c.get("steps", 0),
+                    f"age_{name}_episodes": c.get("episodes", 0)}
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def age_cells() -> list[tuple[str, Cell]]:
+    def cell(name: str) -> Cell:
+        return lambda row: ("–" if not row[f"age_{name}_steps"]
+                            else f"{fmt(row[f'age_{name}_rmse_m'])} ({int(row[f'age_{name}_steps'])})")
+    return [(age_label(name), cell(name)) for name, _, _ in AGE_BINS]
 
 
 def paper_text(r: ClaimResult) -> str:

@@ -18,8 +18,9 @@ import pandas as pd
 import yaml
 
 from uuvgrukf import __version__
+from uuvgrukf.analysis import estimate
 from uuvgrukf.analysis import metrics as M
-from uuvgrukf.analysis.stats import comparison_summary, summarise
+from uuvgrukf.analysis.stats import by_follower, comparison_summary, estimate_by_age, paired_summary, summarise
 from uuvgrukf.config import GRU_ESTIMATORS, ChannelKind, Config, LeaderMode, to_dict
 from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.registry import build_estimator
@@ -159,7 +160,10 @@ def simulate(
 
 
 def metrics_table(cfg: Config, rec: Record, names: list[str], E: int, first: int = 0) -> pd.DataFrame:
-    """One row per episode x estimator x follower x quantity (DESIGN §9); episodes numbered from ``first``."""
+    """One row per episode x estimator x follower x quantity (DESIGN §9); episodes numbered from ``first``.
+
+    The per-follower metrics (separation, loss rate, the leader-estimate and phase metrics of
+    :mod:`uuvgrukf.analysis.estimate`) repeat over the follower's ten quantity rows."""
     m = cfg.metrics
     e = M.errors(rec.eta, rec.eta_dot, rec.eta_d, rec.eta_dot_d)[:, :, 1:]  # followers, (B, T, F, 10)
     e = np.moveaxis(e, 1, 2)  # (B, F, T, 10)
@@ -173,6 +177,10 @@ def metrics_table(cfg: Config, rec: Record, names: list[str], E: int, first: int
                 values[k][rows] = v
     sep = M.min_separation(rec.eta[..., :3])[:, 1:]  # (B, F)
     loss = channel.realised_loss_rate(rec.broadcast, rec.received)  # (B, F)
+    period = round(cfg.channel.broadcast_period_s / cfg.scenario.dt)
+    phase = estimate.manoeuvring(estimate.changes(rec.yaw_cmd, rec.dive_cmd), period)[:, None]  # (B, 1, T)
+    d = estimate.distance(np.moveaxis(rec.hat[..., :3], 1, 2), np.moveaxis(rec.eta[:, :, :1, :3], 1, 2))
+    per_follower = estimate.estimate_metrics(rec.t, m.t0_s, e[..., :3], d, np.moveaxis(rec.received, 1, 2), phase)
     B, F = sep.shape
     b_idx, f_idx, q_idx = np.meshgrid(np.arange(B), np.arange(F), np.arange(10), indexing="ij")
     cols = {
@@ -184,6 +192,7 @@ def metrics_table(cfg: Config, rec: Record, names: list[str], E: int, first: int
     cols |= {k: v.ravel() for k, v in values.items()}
     cols["min_separation_m"] = np.repeat(sep.ravel(), 10)
     cols["realised_loss_rate"] = np.repeat(loss.ravel(), 10)
+    cols |= {k: np.repeat(v.ravel(), 10) for k, v in per_follower.items()}  # per follower, as the separation
     return pd.DataFrame(cols)
 
 
@@ -262,6 +271,8 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
         "model_card": None if predictor is None else str(card_path(cfg.paths.model)),
         "out_of_distribution": ood,
         "summary": summarise(table, names), "comparison": comparison_summary(table, names),
+        "paired": paired_summary(table, names), "followers": by_follower(table, names),
+        "estimate_by_age": estimate_by_age(table, names),
     }
     summary["wall_s"] = time.perf_counter() - start
     out = Path(out_dir)

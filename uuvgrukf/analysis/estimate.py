@@ -1,0 +1,137 @@
+"""Metrics of the leader estimate and the steady/manoeuvring split (DESIGN §9, issue 10): pure numpy functions.
+
+Per follower, over the steps with t >= ``metrics.t0_s`` (T_b = ``channel.broadcast_period_s``):
+
+- **estimate error** d_k = ||hat[k, :3] - eta_leader[k, :3]||: the 3-D distance between the leader position the
+  follower used at step k and the true one. ``estimate_rmse_m`` = sqrt(mean d²), ``estimate_max_m`` = max d.
+- **error before a packet**: d at step k - 1 for every step k >= 1 at which a broadcast reached the follower, i.e.
+  the estimate just before a packet corrects it (the worst moment of each estimator);
+  ``estimate_before_packet_mean_m``, ``estimate_before_packet_max_m``. NaN when no packet arrived.
+- **phases**: the plan's commanded yaw rate or dive rate *changes* at step j when it differs from step j - 1 (the
+  unsmoothed commands; the smoothed plan starts turning half a switch ramp earlier). Step k is **manoeuvring**
+  when a change happened at some j with 0 <= t_k - t_j < T_b, else **steady**. In each phase
+  ``position_rmse_<phase>_m`` = sqrt(mean ||e_xyz||²) and ``position_max_<phase>_m`` = max over the phase's steps
+  and x, y, z of |e| (the definitions of the comparison's position RMSE and max position error, restricted to the
+  phase), ``estimate_rmse_<phase>_m`` and ``estimate_max_<phase>_m`` likewise for d. NaN when the phase has no
+  step after t0 (a spiral never manoeuvres).
+- **packet age** a_k = t_k - t_m, t_m the latest step <= k whose broadcast reached the follower; t = 0 counts as a
+  packet (every estimator starts from the true leader state, DESIGN §5). A received step has age 0; one lost
+  packet brings the age to [4, 8) s. Per age bin ``estimate_rmse_age_<bin>_m`` (NaN when empty) and
+  ``estimate_steps_age_<bin>`` (the step count), so that the RMSE pooled over episodes and followers is
+  sqrt(sum n rmse² / sum n) (:func:`pooled_rmse`).
+
+Shapes: time on the last axis; ``(..., T)`` in, ``(...)`` out.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+PHASES = ("steady", "manoeuvre")
+AGE_BINS = (("0_4", 0.0, 4.0), ("4_8", 4.0, 8.0), ("8_12", 8.0, 12.0), ("12_20", 12.0, 20.0),
+            ("20_up", 20.0, math.inf))  # (name, low, high) [s]: low <= age < high
+ESTIMATE_METRICS = (
+    "estimate_rmse_m", "estimate_max_m", "estimate_before_packet_mean_m", "estimate_before_packet_max_m",
+    *(f"{what}_{stat}_{phase}_m" for what in ("position", "estimate") for stat in ("rmse", "max")
+      for phase in PHASES),
+)
+AGE_RMSE = tuple(f"estimate_rmse_age_{name}_m" for name, _, _ in AGE_BINS)
+AGE_STEPS = tuple(f"estimate_steps_age_{name}" for name, _, _ in AGE_BINS)
+AGE_METRICS = AGE_RMSE + AGE_STEPS
+TOL = 1e-9  # [s]: times are k dt, so a difference of them may be off by an ulp
+
+
+def age_label(name: str) -> str:
+    """``"4_8"`` -> ``"4–8 s"``, ``"20_up"`` -> ``"> 20 s"``."""
+    lo, hi = name.split("_")
+    return f"> {lo} s" if hi == "up" else f"{lo}–{hi} s"
+
+
+def distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Euclidean distance over the last axis, ``(..., 3), (..., 3) -> (...)``."""
+    return np.linalg.norm(a - b, axis=-1)
+
+
+def changes(yaw_cmd: np.ndarray, dive_cmd: np.ndarray) -> np.ndarray:
+    """True at the steps where a commanded rate differs from the step before (never at k = 0), ``(..., T)``."""
+    out = np.zeros(np.broadcast_shapes(yaw_cmd.shape, dive_cmd.shape), dtype=bool)
+    out[..., 1:] = (np.diff(yaw_cmd, axis=-1) != 0) | (np.diff(dive_cmd, axis=-1) != 0)
+    return out
+
+
+def manoeuvring(change: np.ndarray, period_steps: int) -> np.ndarray:
+    """True at step k when ``change`` is True at some j with k - period_steps < j <= k, ``(..., T)``."""
+    c = np.cumsum(change, axis=-1)
+    lagged = np.zeros_like(c)
+    lagged[..., period_steps:] = c[..., :-period_steps]
+    return c - lagged > 0
+
+
+def packet_age(t: np.ndarray, received: np.ndarray) -> np.ndarray:
+    """Time since the last received packet (t = 0 counts as one), ``(T,), (..., T) -> (..., T)`` [s]."""
+    k = np.arange(t.shape[0])
+    last = np.where(received, k, 0)
+    return t - t[np.maximum.accumulate(last, axis=-1)]
+
+
+def masked_rmse(x: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    n = mask.sum(-1)
+    return np.where(n > 0, np.sqrt(np.where(mask, x**2, 0.0).sum(-1) / np.maximum(n, 1)), np.nan)
+
+
+def masked_mean(x: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    n = mask.sum(-1)
+    return np.where(n > 0, np.where(mask, x, 0.0).sum(-1) / np.maximum(n, 1), np.nan)
+
+
+def masked_max(x: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Max of non-negative ``x`` where ``mask`` (NaN where nothing is masked in)."""
+    return np.where(mask.any(-1), np.where(mask, x, -np.inf).max(-1), np.nan)
+
+
+def before_packet(received: np.ndarray) -> np.ndarray:
+    """True at step k - 1 for every received step k >= 1, ``(..., T)``."""
+    out = np.zeros_like(received, dtype=bool)
+    out[..., :-1] = received[..., 1:]
+    return out
+
+
+def age_bins(age: np.ndarray) -> np.ndarray:
+    """Index of each age's bin in :data:`AGE_BINS`, ``(...) -> (...)`` int."""
+    edges = np.array([lo for _, lo, _ in AGE_BINS])
+    return np.searchsorted(edges, age + TOL, side="right") - 1
+
+
+def estimate_metrics(t: np.ndarray, t0: float, e_pos: np.ndarray, d: np.ndarray, received: np.ndarray,
+                     manoeuvre: np.ndarray) -> dict[str, np.ndarray]:
+    """Every metric of the module docstring: ``e_pos (..., T, 3)`` the follower's position error, ``d (..., T)``
+    its estimate error, ``received (..., T)`` its packets, ``manoeuvre`` (broadcastable to ``(..., T)``) the
+    phase; returns :data:`ESTIMATE_METRICS` and :data:`AGE_METRICS`, each ``(...)``."""
+    after = np.broadcast_to(t >= t0 - TOL, d.shape)
+    manoeuvre = np.broadcast_to(manoeuvre, d.shape)
+    pos, pos_abs = np.linalg.norm(e_pos, axis=-1), np.abs(e_pos).max(-1)
+    before = before_packet(received) & after
+    out = {
+        "estimate_rmse_m": masked_rmse(d, after), "estimate_max_m": masked_max(d, after),
+        "estimate_before_packet_mean_m": masked_mean(d, before), "estimate_before_packet_max_m": masked_max(d, before),
+    }
+    for phase, in_phase in zip(PHASES, (~manoeuvre & after, manoeuvre & after), strict=True):
+        out[f"position_rmse_{phase}_m"] = masked_rmse(pos, in_phase)
+        out[f"position_max_{phase}_m"] = masked_max(pos_abs, in_phase)
+        out[f"estimate_rmse_{phase}_m"] = masked_rmse(d, in_phase)
+        out[f"estimate_max_{phase}_m"] = masked_max(d, in_phase)
+    which = age_bins(packet_age(t, received))
+    for i, (rmse_name, steps_name) in enumerate(zip(AGE_RMSE, AGE_STEPS, strict=True)):
+        in_bin = after & (which == i)
+        out[rmse_name], out[steps_name] = masked_rmse(d, in_bin), in_bin.sum(-1)
+    return {k: out[k] for k in ESTIMATE_METRICS + AGE_METRICS}
+
+
+def pooled_rmse(rmse: np.ndarray, steps: np.ndarray) -> tuple[float, int]:
+    """(RMSE over all the steps of several groups, total steps) from each group's RMSE and step count."""
+    rmse, steps = np.asarray(rmse, float), np.asarray(steps, float)
+    use = steps > 0
+    n = int(steps[use].sum())
+    return (math.sqrt(float((steps[use] * rmse[use] ** 2).sum()) / n) if n else math.nan), n
