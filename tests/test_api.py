@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from uuvgrukf import api
-from uuvgrukf.config import ESTIMATORS
+from uuvgrukf.config.groups import PAPER_ESTIMATORS as ESTIMATORS  # the default evaluate.estimators
 from uuvgrukf.errors import UserError
 
 

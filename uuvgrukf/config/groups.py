@@ -59,7 +59,8 @@ class LeaderMode(enum.Enum):
 
 
 FAMILIES = ("paper", "lawnmower", "waypoints", "yoyo", "random")  # generate.families; paper = drawn spirals
-ESTIMATORS = ("ideal", "hold", "kf", "gru", "gru_kf")
+ESTIMATORS = ("ideal", "hold", "kf", "gru", "gru_kf", "imm")  # every estimator evaluate knows
+PAPER_ESTIMATORS = ("ideal", "hold", "kf", "gru", "gru_kf")  # the default comparison (the paper's five)
 GRU_ESTIMATORS = ("gru", "gru_kf")
 
 
@@ -173,6 +174,14 @@ class KalmanConfig:
     # coasting rule: beyond this long without a received packet the estimate stops extrapolating and holds
     # (null: extrapolate without bound)
     max_coast_s: float | None = 60.0
+    # the imm estimator (uuvgrukf.estimators.imm): one mode per model (kinematic = Variant B, cv = Variant A)
+    imm_models: list[str] = field(default_factory=lambda: ["kinematic", "cv"])
+    # Q diag per mode, 4 values each (null: q for kinematic, q_cv for cv); default: cv is the quiet straight-line
+    # mode at half the kinematic Q (tuned on drawn manoeuvres, seeds 1 and 2; q_cv made the imm 34-87 % worse)
+    imm_q: list[list[float]] | None = field(default_factory=lambda: [[1e-4, 1e-7, 1e-6, 1e-8],
+                                                                     [5e-5, 5e-8, 5e-7, 5e-9]])
+    imm_switch: float = 0.2  # probability of leaving the current mode per IMM cycle (one broadcast period)
+    imm_mu0: list[float] | None = None  # initial mode probabilities (normalised); null: uniform
 
     def check(self) -> None:
         for name in ("q", "q_cv", "r_true", "r_gru_floor"):
@@ -181,6 +190,16 @@ class KalmanConfig:
         require(self.p0 > 0, f"kalman.p0 must be > 0, got {self.p0}")
         require(self.max_coast_s is None or self.max_coast_s >= 0,
                 f"kalman.max_coast_s must be >= 0 or null, got {self.max_coast_s}")
+        n = len(self.imm_models)
+        require(n >= 1 and all(m in ("kinematic", "cv") for m in self.imm_models),
+                f"kalman.imm_models: expected one or more of kinematic, cv, got {self.imm_models}")
+        require(self.imm_q is None or (len(self.imm_q) == n and all(len(q) == 4 and all(x > 0 for x in q)
+                                                                    for q in self.imm_q)),
+                f"kalman.imm_q: expected null or {n} lists (one per kalman.imm_models) of 4 positive values")
+        require(0 < self.imm_switch < 1 or (n == 1 and self.imm_switch == 0),
+                f"kalman.imm_switch must be in (0, 1), got {self.imm_switch}")
+        require(self.imm_mu0 is None or (len(self.imm_mu0) == n and all(p > 0 for p in self.imm_mu0)),
+                f"kalman.imm_mu0: expected null or {n} positive values (one per kalman.imm_models)")
 
 
 @dataclass(frozen=True)
@@ -271,7 +290,7 @@ class MetricsConfig:
 @dataclass(frozen=True)
 class EvaluateConfig:
     episodes: int = 20
-    estimators: list[str] = field(default_factory=lambda: list(ESTIMATORS))
+    estimators: list[str] = field(default_factory=lambda: list(PAPER_ESTIMATORS))
     leader: LeaderMode = LeaderMode.nominal  # drawn: each episode draws its own plan from scenario's ranges
     save_timeseries: int = 1  # episodes whose full records are written
     chunk_episodes: int | None = None  # run episodes in chunks of this size to bound memory (null: all at once)

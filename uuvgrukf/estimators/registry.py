@@ -6,6 +6,7 @@ import numpy as np
 
 from uuvgrukf.config import Config, Transition
 from uuvgrukf.estimators.base import Estimator, Ideal, Stacked
+from uuvgrukf.estimators.imm import IMM, imm_params
 from uuvgrukf.estimators.kf_backends import make_backend
 from uuvgrukf.estimators.strategies import MODES, Hold, KalmanFamily, LeaderPredictor
 from uuvgrukf.kernels.kalman import transition_matrix
@@ -38,4 +39,34 @@ def build_estimator(cfg: Config, names: list[str], episodes: int, predictor: Lea
         family = KalmanFamily(modes, backend, P0=k.p0 * np.eye(10), R_true=r_true(cfg), predictor=predictor,
                               max_coast_steps=coast)
         blocks.append((family, np.concatenate([rows[n] for n in kalman])))
-    return Stacked(blocks)
+    if "imm" in rows:
+        k = cfg.kalman
+        coast = None if k.max_coast_s is None else round(k.max_coast_s / cfg.scenario.dt)
+        est = IMM(imm_params(k, cfg.scenario.dt), P0=k.p0 * np.eye(10), R_true=r_true(cfg), mu0=k.imm_mu0,
+                  max_coast_steps=coast)
+        blocks.append((est, rows["imm"]))
+    return StackedWithExtras(blocks)
+
+
+class StackedWithExtras(Stacked):
+    """:class:`Stacked` plus its blocks' per-step extra outputs (the IMM's mode probabilities): ``extra_names``
+    and ``extras(state) -> (B, F, len(extra_names))``, NaN in the rows of blocks without them; the rollout
+    records them in ``Record.extras``."""
+
+    def __init__(self, blocks: list[tuple[Estimator, np.ndarray]]) -> None:
+        super().__init__(blocks)
+        names = (n for est, _ in blocks for n in getattr(est, "extra_names", ()))
+        self.extra_names: tuple[str, ...] = tuple(dict.fromkeys(names))
+        self.n_rows = sum(len(sl) for _, sl in blocks)
+
+    def extras(self, state: tuple) -> np.ndarray:
+        out = None
+        for (est, sl), st in zip(self.blocks, state, strict=True):
+            if not getattr(est, "extra_names", ()):
+                continue
+            v = est.extras(st)  # (rows, F, m)
+            if out is None:
+                out = np.full((self.n_rows, v.shape[1], len(self.extra_names)), np.nan)
+            cols = [self.extra_names.index(n) for n in est.extra_names]
+            out[np.ix_(sl, np.arange(v.shape[1]), cols)] = v
+        return out

@@ -7,7 +7,7 @@ loss masks, positioning noise), and fills a preallocated record. Everything it c
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -46,6 +46,8 @@ class Record:
     received: np.ndarray  # (B, T, F)
     yaw_cmd: np.ndarray  # (B, T) the leader plan's commanded (unsmoothed) yaw rate
     dive_cmd: np.ndarray  # (B, T) and dive rate
+    # per-step estimator outputs by name, (B, T, F), NaN in rows without them (the IMM's mode probabilities)
+    extras: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def record_bytes(batch: int, steps: int, vehicles: int) -> int:
@@ -78,6 +80,8 @@ def rollout(
     W_hat = np.full((B, N, 5, params.controller.centres.shape[0]), params.controller.w0)
     leader0 = np.concatenate([eta[:, 0], eta_dot[:, 0]], -1)
     est_state = estimator.init(leader0, F)
+    extra_names = tuple(getattr(estimator, "extra_names", ()))
+    extra = np.full((B, T, F, len(extra_names)), np.nan) if extra_names else None
     no_packet = np.zeros((B, F, 10))
     silent = np.zeros((B, F), dtype=bool)
     offsets = params.offsets
@@ -98,6 +102,8 @@ def rollout(
         else:
             step_in = StepInputs(k, leader, False, silent, no_packet)
         est_state, X_hat = estimator.step(est_state, step_in)
+        if extra is not None:
+            extra[:, k] = estimator.extras(est_state)
 
         # desired states for control: the leader's plan, followers from their estimate (Eq. 30-31, A7)
         des_eta = np.empty((B, N, 5))
@@ -126,7 +132,8 @@ def rollout(
 
     return Record(
         t=np.arange(T) * dt, hat=hat, broadcast=inputs.broadcast.copy(), received=inputs.received.copy(),
-        yaw_cmd=params.plan.yaw_cmd[rows], dive_cmd=params.plan.dive_cmd[rows], **rec
+        yaw_cmd=params.plan.yaw_cmd[rows], dive_cmd=params.plan.dive_cmd[rows],
+        extras={} if extra is None else {n: extra[..., i] for i, n in enumerate(extra_names)}, **rec
     )
 
 

@@ -227,6 +227,8 @@ def timeseries_table(rec: Record, names: list[str], E: int, n_save: int, first: 
     cols["dive_cmd"] = np.repeat(rec.dive_cmd[rows][:, None, :], N, 1).ravel()
     cols["broadcast"] = np.tile(rec.broadcast, R * N)
     cols["received"] = received.transpose(order).ravel()
+    for name, v in rec.extras.items():  # per-step estimator outputs (imm_p_<mode>): NaN for the leader, other rows
+        cols[name] = np.concatenate([np.full((R, T, 1), np.nan), v[rows]], 2).transpose(order).ravel()
     return pd.DataFrame(cols)
 
 
