@@ -7,7 +7,7 @@ EXTRAS  ?= dev,sweep,slurm
 ARGS    ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow lint bench demo sweep paper families clean
+.PHONY: help setup test test-slow lint bench demo sweep paper estimators plant families clean
 DEMO_RUN  := data/runs/demo
 SWEEP_DIR := data/sweeps/loss_rate
 PAPER_RUN := data/runs/paper
@@ -57,12 +57,31 @@ paper: $(STAMP) ## the experiment=paper preset end to end (one trajectory, absol
 	$(BIN)/uuvgrukf report $(PAPER_RUN)
 	@echo "report: $(PAPER_RUN)/report/report.md"
 
-# make families (issue 10): 600-s episodes and 10 episodes per job instead of the defaults (1500 s, 20), so that
-# generate + train + the 10-job sweep finish in about 15 minutes on 2 cores; override FAM_ARGS / FAM_EPISODES
+EST_DIR    := data/estimators
+EST_PATHS  := paths.dataset=$(EST_DIR)/leader.parquet paths.model=$(EST_DIR)/gru.pt
+EST_EPISODES ?= 40
+EST_DURATION ?= 1500
+estimators: $(STAMP) ## the manoeuvre comparison: residual GRU on mixed families; kf, imm, gru_kf, hybrid on every kind x loss model
+	$(BIN)/uuvgrukf generate generate.families=[paper,lawnmower,waypoints,yoyo,random] $(EST_PATHS) hydra.run.dir=$(EST_DIR)/logs/generate
+	$(BIN)/uuvgrukf train predictor=residual $(EST_PATHS) hydra.run.dir=$(EST_DIR)/logs/train
+	rm -rf $(EST_DIR)/sweep
+	$(BIN)/uuvgrukf evaluate -m predictor=residual $(EST_PATHS) scenario=paper,lawnmower,waypoints,yoyo,random \
+		channel=bernoulli,gilbert_elliott channel.loss_rate=0.1,0.3 channel.mean_burst=4 evaluate.leader=drawn \
+		evaluate.episodes=$(EST_EPISODES) scenario.duration_s=$(EST_DURATION) evaluate.chunk_episodes=20 "evaluate.estimators=[hold,kf,imm,gru,gru_kf,hybrid]" \
+		hydra/launcher=joblib hydra.sweep.dir=$(EST_DIR)/sweep evaluate.progress=false
+	$(BIN)/uuvgrukf report $(EST_DIR)/sweep
+	@echo "report: $(EST_DIR)/sweep/report/report.md"
+
+plant: $(STAMP) ## §5.1 + §5.2 on plant=hydro (mismatch 0/0.2/0.4, RBF on/off) next to plant=fl (needs the GRU of make demo)
+	@test -f data/models/gru.pt || { echo "error: no model at data/models/gru.pt; run make demo (or uuvgrukf generate && uuvgrukf train) first"; exit 2; }
+	$(BIN)/python benchmarks/plant.py $(ARGS)
+
+# make families (issue 10): 600-s episodes (generate and evaluate) instead of the default 1500 s, so that generate +
+# train + the 10-job sweep finish in about 10 minutes on 2 cores (defaults: over 15); override FAM_ARGS / FAM_EPISODES
 FAM_DIR      := data/families
 FAM_PATHS    := paths.dataset=$(FAM_DIR)/leader.parquet paths.model=$(FAM_DIR)/gru.pt
 FAM_ARGS     ?= scenario.duration_s=600
-FAM_EPISODES ?= 10
+FAM_EPISODES ?= 20
 families: $(STAMP) ## mixed-family GRU, then every scenario kind x loss 0.1/0.3 x the five estimators on drawn plans
 	$(BIN)/uuvgrukf generate generate.families=[paper,lawnmower,waypoints,yoyo,random] $(FAM_PATHS) $(FAM_ARGS) hydra.run.dir=$(FAM_DIR)/logs/generate
 	$(BIN)/uuvgrukf train $(FAM_PATHS) hydra.run.dir=$(FAM_DIR)/logs/train
@@ -75,4 +94,4 @@ families: $(STAMP) ## mixed-family GRU, then every scenario kind x loss 0.1/0.3 
 	@echo "report: $(FAM_DIR)/sweep/report/report.md"
 
 clean: ## remove generated data (keeps .venv)
-	rm -rf data/leader.parquet data/models data/runs data/sweeps data/logs data/paper data/families
+	rm -rf data/leader.parquet data/models data/runs data/sweeps data/logs data/paper data/estimators data/plant data/families

@@ -111,7 +111,7 @@ def test_the_nan_rule_on_a_mixed_case():
         for q in QUANTITIES:
             rows.append({"episode": episode, "estimator": "kf", "vehicle": vehicle, "quantity": q,
                          **{m: v for m in METRICS}, "min_separation_m": v, "realised_loss_rate": 0.1,
-                         **{m: v for m in (*ESTIMATE_METRICS, *AGE_METRICS)}})
+                         "saturated_fraction": 0.0, **{m: v for m in (*ESTIMATE_METRICS, *AGE_METRICS)}})
     metrics = pd.DataFrame(rows)
     per = stats.episode_values(metrics, "kf", "settle_time_s", ("x", "y"))
     np.testing.assert_array_equal(per.to_numpy(), [12.0, np.nan, 20.0])

@@ -13,7 +13,8 @@ RUN_KIND = "uuvgrukf-evaluate"
 OUTPUTS = ("timeseries.parquet", "metrics.parquet", "config.yaml", "summary.json")  # summary.json last
 METRIC_COLUMNS = ("episode", "estimator", "vehicle", "quantity", *METRICS, *FOLLOWER_METRICS, *ESTIMATE_METRICS,
                   *AGE_METRICS)  # the per-follower metrics repeat over the follower's quantity rows
+TAU_COLUMNS = ("tau_surge", "tau_sway", "tau_heave", "tau_pitch", "tau_yaw")  # applied tau [N, N m] (plant=hydro)
 TIMESERIES_COLUMNS = (
     "episode", "estimator", "vehicle", "t", *QUANTITIES, *(f"e_{q}" for q in QUANTITIES),
-    *(f"hat_{q}" for q in QUANTITIES), "yaw_cmd", "dive_cmd", "broadcast", "received",
+    *(f"hat_{q}" for q in QUANTITIES), "yaw_cmd", "dive_cmd", "broadcast", "received", *TAU_COLUMNS, "saturated",
 )

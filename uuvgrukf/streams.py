@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-NAMES = ("init", "channel", "noise", "torch", "generate", "shuffle", "families", "evaluate-leader")
+NAMES = ("init", "channel", "noise", "torch", "generate", "shuffle", "families", "evaluate-leader", "train-masks",
+         "plant-mismatch")
 
 
 class Streams:

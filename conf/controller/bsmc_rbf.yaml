@@ -11,3 +11,4 @@ w0: 0.02              # initial RBF weights (FROM-SOURCE)
 gamma: 5.0
 sigma: 0.0            # sigma-modification (0: the paper's law)
 compensate_current: false  # MATH A4
+rbf: true             # RBF compensation (Eq. 20-21, 27); false: the ablation without it

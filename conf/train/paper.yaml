@@ -11,3 +11,4 @@ shuffle: true       # one seeded shuffle ('once')
 single_trajectory: false
 train_fraction: 0.8
 mirror: false       # also fit on the mirror image of every window (left <-> right turn); doubles training
+loss_rate_range: [0.0, 0.5]  # residual predictor: random-mask training at a loss rate drawn in this range

@@ -15,7 +15,7 @@ from uuvgrukf.state import ANGLES, STATE, expand_groups
 
 QUANTITIES = STATE
 METRICS = ("settle_time_s", "max_abs_after", "rmse", "jitter_max", "jitter_rms")
-FOLLOWER_METRICS = ("min_separation_m", "realised_loss_rate")
+FOLLOWER_METRICS = ("min_separation_m", "realised_loss_rate", "saturated_fraction")
 
 
 def errors(eta: np.ndarray, eta_dot: np.ndarray, eta_d: np.ndarray, eta_dot_d: np.ndarray) -> np.ndarray:
@@ -77,6 +77,11 @@ def min_separation(positions: np.ndarray) -> np.ndarray:
     d = np.linalg.norm(positions[..., :, None, :] - positions[..., None, :, :], axis=-1)  # (B, T, N, N)
     d[..., np.arange(N), np.arange(N)] = np.inf
     return d.min(-1).min(-2)
+
+
+def saturated_fraction(saturated: np.ndarray) -> np.ndarray:
+    """Fraction of the control periods in which an actuator limit cut tau (plant=hydro), ``(B, T, N) -> (B, N)``."""
+    return saturated.mean(-2)
 
 
 def interval95(values: np.ndarray) -> tuple[float, float, float, int]:

@@ -27,7 +27,8 @@ from uuvgrukf.analysis.metrics import FOLLOWER_METRICS, METRICS, QUANTITIES
 POSITION = ("x", "y", "z")
 LINK_FREE = ("ideal",)  # estimators that never use the acoustic link (DESIGN §5)
 LINK_METRICS = ("realised_loss_rate", *AGE_METRICS)  # of the link: not defined for the LINK_FREE estimators
-FOLLOWER_REDUCTION = {"min_separation_m": "min", "realised_loss_rate": "mean"}  # the rest: the worst (max)
+FOLLOWER_REDUCTION = {"min_separation_m": "min", "realised_loss_rate": "mean",
+                      "saturated_fraction": "max"}  # the rest: the worst (max)
 REFERENCE = "kf"  # paired differences are taken against this estimator
 
 
@@ -133,6 +134,7 @@ COMPARISON = (
     Column("position_jitter_rms_m", "position jitter RMS (3-D) [m/step]", "jitter_rms", POSITION, "norm"),
     Column("min_separation_m", "min separation [m]", "min_separation_m", ("x",), "max", "min"),
     Column("realised_loss_rate", "realised loss rate", "realised_loss_rate", ("x",), "max", "mean"),
+    Column("saturated_fraction", "time saturated (plant=hydro), worst follower", "saturated_fraction", ("x",)),
     *(Column(m, title, m, group="estimate") for m, title in (
         ("estimate_rmse_m", "leader-estimate RMSE after t0 [m]"),
         ("estimate_max_m", "leader-estimate max error after t0 [m]"),

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from uuvgrukf.config.groups import Config, Features, require
+from uuvgrukf.config.groups import Config, Features, PredictorTarget, require
 from uuvgrukf.timegrid import steps_per
 
 
@@ -27,6 +27,10 @@ def check_across_groups(cfg: Config) -> None:
         require(not on or cfg.predictor.features is Features.increment,
                 f"{key}=true needs predictor.features=increment (absolute features are not mirror-symmetric); "
                 f"set {key}=false")
+    residual = cfg.predictor.target is PredictorTarget.residual
+    require("hybrid" not in cfg.evaluate.estimators or residual,
+            "evaluate.estimators: hybrid needs the residual predictor (predictor=residual, i.e. "
+            "predictor.target=residual)")
     require(cfg.metrics.t0_s < s.duration_s,
             f"metrics.t0_s ({cfg.metrics.t0_s}) must be in [0, scenario.duration_s = {s.duration_s})")
 

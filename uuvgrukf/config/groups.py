@@ -44,6 +44,22 @@ class KFBackendKind(enum.Enum):
     filterpy = "filterpy"
 
 
+class PredictorTarget(enum.Enum):
+    """What the GRU predicts: the next state (the paper's design) or the residual of the kinematic prediction
+    at several horizons (uuvgrukf.predictor.residual)."""
+
+    next = "next"
+    residual = "residual"
+
+
+class HistoryKind(enum.Enum):
+    """The GRU's history: ``plain`` (packets and, at losses, the estimates) or ``flagged`` (packets, kinematic
+    fills at losses and a received flag per slot; never an estimate)."""
+
+    plain = "plain"
+    flagged = "flagged"
+
+
 class Features(enum.Enum):
     """GRU features (MATH §6): the paper's z-scored [eta; eta_dot] or heading-frame increments."""
 
@@ -59,9 +75,9 @@ class LeaderMode(enum.Enum):
 
 
 FAMILIES = ("paper", "lawnmower", "waypoints", "yoyo", "random")  # generate.families; paper = drawn spirals
-ESTIMATORS = ("ideal", "hold", "kf", "gru", "gru_kf", "imm")  # every estimator evaluate knows
+ESTIMATORS = ("ideal", "hold", "kf", "gru", "gru_kf", "hybrid", "imm")  # every estimator evaluate knows
 PAPER_ESTIMATORS = ("ideal", "hold", "kf", "gru", "gru_kf")  # the default comparison (the paper's five)
-GRU_ESTIMATORS = ("gru", "gru_kf")
+GRU_ESTIMATORS = ("gru", "gru_kf", "hybrid")
 
 
 @dataclass(frozen=True)
@@ -81,8 +97,24 @@ class FormationConfig:
                     "formation.offsets: expected a list of [rho_x, rho_y, dz] per follower")
 
 
+class PlantKind(enum.Enum):
+    """The vehicle model (MATH §2.6): the feedback-linearised double integrator or the hydrodynamic model."""
+
+    fl = "fl"  # Mode FL, MATH Eq. 6 (conf/plant/fl.yaml, the default)
+    hydro = "hydro"  # Mode NL, MATH Eq. 1-5 driven through Eq. 2 (conf/plant/hydro.yaml)
+
+
+class ThrustHold(enum.Enum):
+    """What a control period holds under plant=hydro: the thrust tau (a digital controller's zero-order hold) or
+    u_lin, the law re-evaluated at every RK4 stage (continuous linearisation, mode FL's assumption)."""
+
+    tau = "tau"
+    u_lin = "u_lin"
+
+
 @dataclass(frozen=True)
 class PlantConfig:
+    kind: PlantKind = PlantKind.fl  # select with plant=fl | plant=hydro (each file sets its kind)
     substeps: int = 1  # RK4 sub-steps per control period
     damping: float = 0.1  # velocity-proportional uncertainty coefficient, MATH S2 (Delta = -0.1 eta_dot + ...)
     amplitude: float = 0.05  # amplitude of the slow unmodelled term [m/s^2], MATH S2
@@ -90,11 +122,30 @@ class PlantConfig:
     sin_weights: list[float] = field(default_factory=lambda: [1.0, 0.0, 1.0, 0.1, 0.0])  # MATH S2 pattern
     cos_weights: list[float] = field(default_factory=lambda: [0.0, 1.0, 0.0, 0.0, 0.1])
     phase: float = 0.0  # phase of the unmodelled term [rad] (episode 0: the paper's 0)
+    # plant=hydro only (conf/plant/hydro.yaml documents each default's source):
+    mismatch: float = 0.0  # true = nominal x (1 + delta), delta ~ U(-mismatch, mismatch) per episode and vehicle
+    tau_max: list[float] | None = None  # |tau| limit per DOF [X N, Y N, Z N, M N m, N N m]; null: unlimited
+    tau_rate_max: list[float] | None = None  # |d tau / dt| limit per DOF [N/s, ..., N m/s]; null: unlimited
+    hold: ThrustHold = ThrustHold.tau  # what a control period holds (ThrustHold)
+    munk: bool = False  # keep the Munk moments in C(nu) (Fossen's remus100 drops them: no lift in the model)
 
     def check(self) -> None:
         require(self.substeps >= 1, f"plant.substeps must be >= 1, got {self.substeps}")
         require(len(self.sin_weights) == 5 and len(self.cos_weights) == 5,
                 "plant.sin_weights and plant.cos_weights need 5 entries")
+        require(0.0 <= self.mismatch < 1.0, f"plant.mismatch must be in [0, 1), got {self.mismatch}")
+        for key in ("tau_max", "tau_rate_max"):
+            v = getattr(self, key)
+            require(v is None or (len(v) == 5 and all(x > 0 for x in v)),
+                    f"plant.{key}: expected null or 5 positive values (surge, sway, heave, pitch, yaw), got {v}")
+        require(self.tau_rate_max is None or self.hold is ThrustHold.tau,
+                "plant.tau_rate_max needs plant.hold=tau (a rate limit acts between held thrusts)")
+        if self.kind is PlantKind.fl:
+            fl = PlantConfig()
+            for key in ("mismatch", "tau_max", "tau_rate_max", "hold", "munk"):
+                require(getattr(self, key) == getattr(fl, key),
+                        f"plant.{key} applies to plant=hydro only (plant=fl applies u_lin exactly; its model "
+                        f"uncertainty is plant.damping and plant.amplitude)")
 
 
 @dataclass(frozen=True)
@@ -127,6 +178,7 @@ class ControllerConfig:
     gamma: float = 5.0  # adaptation gain gamma, Eq. 27
     sigma: float = 0.0  # sigma-modification leakage (0: the paper's law)
     compensate_current: bool = False  # MATH A4: subtract the modelled d in the control law
+    rbf: bool = True  # the RBF compensation Delta_hat of Eq. 20-21, 27; false: the ablation without it
 
     def check(self) -> None:
         require_positive(self, "controller", ("c1", "k", "h", "beta", "phi", "width", "gamma"))
@@ -211,11 +263,25 @@ class PredictorConfig:
     sample_period_s: float = 4.0  # spacing of the GRU samples [s]
     # mirror-equivariant prediction: average f(x) with the mirror of f(mirrored x) (increment features only)
     symmetric: bool = True
+    target: PredictorTarget = PredictorTarget.next  # residual: the second design (conf/predictor/residual.yaml)
+    history: HistoryKind = HistoryKind.plain  # flagged goes with target=residual
+    horizons_s: list[float] = field(default_factory=lambda: [4.0])  # residual: direct heads, k * sample_period_s
+    variance: bool = False  # residual: a variance head trained with the Gaussian negative log-likelihood
 
     def check(self) -> None:
         require(self.hidden >= 1 and self.layers >= 1, "predictor.hidden and predictor.layers must be >= 1")
         require(self.window >= 1, f"predictor.window must be >= 1, got {self.window}")
         require(self.sample_period_s > 0, f"predictor.sample_period_s must be > 0, got {self.sample_period_s}")
+        residual = self.target is PredictorTarget.residual
+        require(residual == (self.history is HistoryKind.flagged),
+                "predictor.history=flagged goes with predictor.target=residual (and plain with next)")
+        require(not self.variance or residual, "predictor.variance=true needs predictor.target=residual")
+        if residual:
+            require(self.features is Features.increment, "predictor.target=residual needs predictor.features=increment")
+            expected = [self.sample_period_s * (k + 1) for k in range(len(self.horizons_s))]
+            require(len(self.horizons_s) >= 1 and all(abs(a - b) < 1e-9 for a, b in zip(self.horizons_s, expected,
+                                                                                         strict=True)),
+                    f"predictor.horizons_s must be 1, 2, ... times predictor.sample_period_s, got {self.horizons_s}")
 
 
 @dataclass(frozen=True)
@@ -235,6 +301,7 @@ class TrainConfig:
     # also fit on the mirror image (left turn <-> right turn) of every training window (doubles the training
     # time; the default dataset already draws both turn directions); increment features only
     mirror: bool = False
+    loss_rate_range: list[float] = field(default_factory=lambda: [0.0, 0.5])  # residual: random-mask training
 
     def check(self) -> None:
         require(self.epochs >= 1, f"train.epochs must be >= 1, got {self.epochs}")
@@ -242,6 +309,8 @@ class TrainConfig:
         require(self.lr_step >= 1, f"train.lr_step must be >= 1, got {self.lr_step}")
         require_positive(self, "train", ("lr", "clip"))
         require(0 < self.train_fraction < 1, f"train.train_fraction must be in (0, 1), got {self.train_fraction}")
+        require_range("train.loss_rate_range", self.loss_rate_range, lo=0.0)
+        require(self.loss_rate_range[1] < 1, "train.loss_rate_range must stay below 1")
 
 
 @dataclass(frozen=True)

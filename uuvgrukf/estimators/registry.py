@@ -8,6 +8,8 @@ from uuvgrukf.config import Config, Transition
 from uuvgrukf.estimators.base import Estimator, Ideal, Stacked
 from uuvgrukf.estimators.imm import IMM, imm_params
 from uuvgrukf.estimators.kf_backends import make_backend
+from uuvgrukf.estimators.residual_family import MODES as RESIDUAL_MODES
+from uuvgrukf.estimators.residual_family import ResidualFamily
 from uuvgrukf.estimators.strategies import MODES, Hold, KalmanFamily, LeaderPredictor
 from uuvgrukf.kernels.kalman import transition_matrix
 from uuvgrukf.state import expand_groups
@@ -28,17 +30,27 @@ def build_estimator(cfg: Config, names: list[str], episodes: int, predictor: Lea
         blocks.append((Ideal(), rows["ideal"]))
     if "hold" in rows:
         blocks.append((Hold(), rows["hold"]))
-    kalman = [n for n in names if n in MODES]
-    if kalman:
-        k = cfg.kalman
+    k = cfg.kalman
+    coast = None if k.max_coast_s is None else round(k.max_coast_s / cfg.scenario.dt)
+
+    def backend():
         A = transition_matrix(cfg.scenario.dt)
         Q = np.diag(expand_groups(k.q if k.transition is Transition.kinematic else k.q_cv))
-        backend = make_backend(k.backend.value, A=A, Q=Q, transition=k.transition.value, dt=cfg.scenario.dt)
+        return make_backend(k.backend.value, A=A, Q=Q, transition=k.transition.value, dt=cfg.scenario.dt)
+
+    residual = getattr(predictor, "target", "next") == "residual"
+    kalman = [n for n in names if n in MODES and not (residual and n != "kf")]
+    if kalman:
         modes = [n for n in kalman for _ in range(episodes)]
-        coast = None if k.max_coast_s is None else round(k.max_coast_s / cfg.scenario.dt)
-        family = KalmanFamily(modes, backend, P0=k.p0 * np.eye(10), R_true=r_true(cfg), predictor=predictor,
-                              max_coast_steps=coast)
+        family = KalmanFamily(modes, backend(), P0=k.p0 * np.eye(10), R_true=r_true(cfg),
+                              predictor=None if residual else predictor, max_coast_steps=coast)
         blocks.append((family, np.concatenate([rows[n] for n in kalman])))
+    learned = [n for n in names if n in RESIDUAL_MODES] if residual else []
+    if learned:
+        modes = [n for n in learned for _ in range(episodes)]
+        family = ResidualFamily(modes, backend(), P0=k.p0 * np.eye(10), R_true=r_true(cfg), predictor=predictor,
+                                dt=cfg.scenario.dt, max_coast_steps=coast)
+        blocks.append((family, np.concatenate([rows[n] for n in learned])))
     if "imm" in rows:
         k = cfg.kalman
         coast = None if k.max_coast_s is None else round(k.max_coast_s / cfg.scenario.dt)

@@ -3,7 +3,8 @@
 e1 = x - x_d (Eq. 7, angles wrapped), e2 = e1_dot + c1 e1 (Eq. 10), s = k e1 + e2 (Eq. 12),
 u_lin = x_ddot_d - (k + c1) e1_dot - Delta_hat - h [s + beta sw(s / phi)] (Eq. 21, A3), Delta_hat = W_hat^T h(x)
 (Eq. 20) with a per-DOF Gaussian RBF on x = [e1_j, e1_dot_j] (Eq. 18, A2), and the adaptive law
-W_hat_dot = gamma (h(x) s - sigma W_hat) (Eq. 27, A5), Euler-integrated over the control period.
+W_hat_dot = gamma (h(x) s - sigma W_hat) (Eq. 27, A5), Euler-integrated over the control period. With ``rbf``
+off (the ablation) Delta_hat = 0 and W_hat stays as it is.
 Shapes: states ``(B, N, 5)``, weights ``(B, N, 5, m)``.
 """
 
@@ -38,6 +39,7 @@ class ControllerParams:
     sigma: float
     dt: float  # control period T
     w0: float = 0.02  # initial RBF weights (FROM-SOURCE)
+    rbf: bool = True  # False: no RBF compensation (Delta_hat = 0, no adaptation)
 
     switch_fn: Callable[[np.ndarray], np.ndarray] = field(init=False, repr=False, compare=False)
 
@@ -76,10 +78,14 @@ def control_step(
     e1_dot = eta_dot - eta_dot_d
     kc = p.k + p.c1
     s = kc * e1 + e1_dot  # s = k e1 + e2, e2 = e1_dot + c1 e1 (Eq. 10, 12)
-    hx = rbf_features(p, e1, e1_dot)
-    Delta_hat = np.einsum("...jm,...jm->...j", W_hat, hx)  # Eq. 20
-    u_lin = eta_ddot_d - kc * e1_dot - Delta_hat - p.h * (s + p.beta * switch(p, s))  # Eq. 21
+    if p.rbf:
+        hx = rbf_features(p, e1, e1_dot)
+        Delta_hat = np.einsum("...jm,...jm->...j", W_hat, hx)  # Eq. 20
+        u_lin = eta_ddot_d - kc * e1_dot - Delta_hat - p.h * (s + p.beta * switch(p, s))  # Eq. 21
+        W_next = W_hat + p.dt * p.gamma * (hx * s[..., None] - p.sigma * W_hat)  # Eq. 27
+    else:  # Eq. 16 with the boundary layer (A3), no compensation
+        u_lin = eta_ddot_d - kc * e1_dot - p.h * (s + p.beta * switch(p, s))
+        W_next = W_hat
     if d_known is not None:
         u_lin = u_lin - d_known
-    W_next = W_hat + p.dt * p.gamma * (hx * s[..., None] - p.sigma * W_hat)  # Eq. 27
     return u_lin, W_next

@@ -6,17 +6,20 @@ weights. :func:`load_predictor` refuses a checkpoint trained with another predic
 
 from __future__ import annotations
 
+import enum
 import math
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from uuvgrukf.config import Features, PredictorConfig
+from uuvgrukf.config import Features, HistoryKind, PredictorConfig, PredictorTarget
 from uuvgrukf.errors import UserError
 from uuvgrukf.io import atomic_path
 from uuvgrukf.predictor.features import Normaliser
 from uuvgrukf.predictor.model import GRUPredictor
+from uuvgrukf.predictor.residual import N_IN
+from uuvgrukf.predictor.residual_training import ResidualGRU
 from uuvgrukf.predictor.training import TrainedGRU, inference_copy
 from uuvgrukf.state import N_STATE
 
@@ -35,10 +38,24 @@ def _show(v: object) -> object:
     """A value as it is written on the command line."""
     if isinstance(v, bool):
         return str(v).lower()
-    return v.value if isinstance(v, Features) else v
+    if isinstance(v, list):
+        return "[" + ",".join(str(x) for x in v) + "]"
+    return v.value if isinstance(v, enum.Enum) else v
 
 
-def load_predictor(path: str | Path, predictor_cfg: PredictorConfig) -> TrainedGRU:
+COMPARED = ("target", "history", "features", "window", "hidden", "layers", "sample_period_s", "symmetric",
+            "horizons_s", "variance")
+
+
+def _same(have: object, want: object) -> bool:
+    if isinstance(have, float):
+        return math.isclose(have, want)
+    if isinstance(have, list):
+        return len(have) == len(want) and all(math.isclose(a, b) for a, b in zip(have, want, strict=True))
+    return have == want
+
+
+def load_predictor(path: str | Path, predictor_cfg: PredictorConfig) -> TrainedGRU | ResidualGRU:
     """Load a checkpoint written by :func:`run_train` and check it against the config that asks for it."""
     path = Path(path)
     if not path.exists():
@@ -59,18 +76,21 @@ def load_predictor(path: str | Path, predictor_cfg: PredictorConfig) -> TrainedG
         saved = PredictorConfig(
             features=Features(d["features"]), hidden=int(d["hidden"]), layers=int(d["layers"]),
             window=int(d["window"]), sample_period_s=float(d["sample_period_s"]), symmetric=bool(d["symmetric"]),
+            target=PredictorTarget(d["target"]), history=HistoryKind(d["history"]),
+            horizons_s=[float(h) for h in d["horizons_s"]], variance=bool(d["variance"]),
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise UserError(f"{path}: checkpoint has an invalid predictor config: {exc!r}") from None
-    for key in ("features", "window", "hidden", "layers", "sample_period_s", "symmetric"):
+    for key in COMPARED:
         have, want = getattr(saved, key), getattr(predictor_cfg, key)
-        same = math.isclose(have, want) if isinstance(have, float) else have == want
-        if not same:
+        if not _same(have, want):
             have, want = _show(have), _show(want)
             raise UserError(
                 f"checkpoint {path} was trained with predictor.{key}={have} but the config asks for "
                 f"predictor.{key}={want}; retrain with `uuvgrukf train` or set predictor.{key}={have}"
             )
+    if saved.target is PredictorTarget.residual:
+        return _load_residual(path, ckpt, saved)
     model = GRUPredictor(N_STATE, saved.hidden, saved.layers, N_STATE)
     try:
         model.load_state_dict(ckpt["state_dict"])
@@ -83,3 +103,18 @@ def load_predictor(path: str | Path, predictor_cfg: PredictorConfig) -> TrainedG
     model.eval()
     return TrainedGRU(inference_copy(model), normaliser, saved.features, saved.window, saved.sample_period_s, r_gru,
                       r_gru_raw, mirror=saved.symmetric, ranges=ckpt.get("ranges"))
+
+
+def _load_residual(path: Path, ckpt: dict, saved: PredictorConfig) -> ResidualGRU:
+    n_h = len(saved.horizons_s)
+    model = GRUPredictor(N_IN, saved.hidden, saved.layers, n_h * N_STATE * (2 if saved.variance else 1))
+    try:
+        model.load_state_dict(ckpt["state_dict"])
+        normaliser = Normaliser.from_dict(ckpt["normaliser"])
+        R, Q = (np.asarray(ckpt[k], dtype=float) for k in ("R", "Q"))
+    except (KeyError, RuntimeError, TypeError, ValueError) as exc:
+        raise UserError(f"{path}: checkpoint is incomplete or inconsistent: {exc}") from None
+    if R.shape != (n_h, N_STATE) or Q.shape != (n_h, N_STATE):
+        raise UserError(f"{path}: checkpoint R and Q have shapes {R.shape}, {Q.shape}, expected ({n_h}, 10)")
+    return ResidualGRU(inference_copy(model), normaliser, saved.window, saved.sample_period_s, saved.horizons_s,
+                       saved.symmetric, saved.variance, R, Q, ranges=ckpt.get("ranges"))

@@ -67,12 +67,12 @@ def batch_order(n: int, cfg: TrainConfig, generator: torch.Generator) -> list[to
     return [order[i * cfg.batch_size:(i + 1) * cfg.batch_size] for i in range(n_batches)]
 
 
-def _evaluate_loss(model: torch.nn.Module, x: torch.Tensor, y: torch.Tensor) -> float:
+def _evaluate_loss(model: torch.nn.Module, x: torch.Tensor, y: torch.Tensor, loss_fn) -> float:
     if len(x) == 0:
         return float("nan")
     model.eval()
     with torch.no_grad():
-        loss = float(half_mse(model(x), y))
+        loss = float(loss_fn(model(x), y))
     model.train()
     return loss
 
@@ -86,11 +86,15 @@ def train_model(
     cfg: TrainConfig,
     generator: torch.Generator,
     progress: bool | None = None,
+    loss_fn=None,
 ) -> TrainHistory:
     """Train on normalised float32 tensors ``x (n, W, 10)``, ``y (n, 10)``; validate on ``x_val, y_val``.
 
+    ``loss_fn(output, target)``: the paper's half-MSE by default.
+
     ``progress``: a rich bar (True), log lines per epoch (False), or decide by whether stdout is a terminal.
     """
+    loss_fn = loss_fn or half_mse
     n = len(x)
     need = cfg.batch_size if cfg.drop_last else 1
     if n < need:
@@ -111,7 +115,7 @@ def train_model(
             lr = opt.param_groups[0]["lr"]
             total = 0.0
             for b, idx in enumerate(batches):
-                loss = half_mse(model(x[idx]), y[idx])
+                loss = loss_fn(model(x[idx]), y[idx])
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 clip_per_parameter(params, cfg.clip)
@@ -121,7 +125,7 @@ def train_model(
             sched.step()  # piecewise schedule: once per epoch
             hist.lr.append(float(lr))
             hist.train_loss.append(total / len(batches))
-            hist.val_loss.append(_evaluate_loss(model, x_val, y_val))
+            hist.val_loss.append(_evaluate_loss(model, x_val, y_val, loss_fn))
             bar.epoch(epoch, hist)
     model.eval()
     return hist

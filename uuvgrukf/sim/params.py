@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from uuvgrukf.config import Config, FormationConfig, ScenarioKind
+from uuvgrukf.config.groups import PlantKind, ThrustHold
 from uuvgrukf.kernels.controller import ControllerParams
 from uuvgrukf.kernels.current import make_current
 from uuvgrukf.kernels.formation import triangle_offsets
+from uuvgrukf.kernels.hydro import N_DELTA, HydroParams, mismatched, remus100
 from uuvgrukf.kernels.kinematics import body_to_ned
 from uuvgrukf.kernels.plan import EpisodePlan, PlanGrid, plan_grid
 from uuvgrukf.kernels.plant import PlantParams
@@ -141,10 +144,37 @@ class SimParams:
         return int(self.plan_rows.shape[0])
 
 
-def build_params(cfg: Config, episodes: Episodes, with_followers: bool = True, repeat: int = 1) -> SimParams:
+def mismatch_draw(cfg: Config, episode_ids: Sequence[int], n_vehicles: int) -> np.ndarray:
+    """The factors delta ``(E, N, N_DELTA)`` of ``plant=hydro``, U(-mismatch, mismatch): episode e's from its own
+    stream (``plant-mismatch``, episode e), so chunks draw what one batch would and the loss masks, the initial
+    conditions and the estimators never change them; vehicle i is row i whatever N (the leader is row 0)."""
+    m = cfg.plant.mismatch
+    streams = Streams(cfg.seed)
+    draws = [streams.episode_rng("plant-mismatch", e).uniform(-1.0, 1.0, size=(n_vehicles, N_DELTA))
+             for e in episode_ids]
+    return m * np.asarray(draws).reshape(len(episode_ids), n_vehicles, N_DELTA)
+
+
+def hydro_params(cfg: Config, delta: np.ndarray, current) -> HydroParams:
+    """``plant=hydro``: the REMUS-100-class nominal model (the law's), the true model per row (``delta (B, N,
+    N_DELTA)``), the actuator limits and the current."""
+    pl = cfg.plant
+    nominal = remus100(munk=pl.munk)
+    return HydroParams(
+        nominal=nominal, true=mismatched(nominal, delta),
+        tau_max=None if pl.tau_max is None else np.asarray(pl.tau_max, float),
+        tau_rate_max=None if pl.tau_rate_max is None else np.asarray(pl.tau_rate_max, float),
+        current=current, hold_tau=pl.hold is ThrustHold.tau,
+    )
+
+
+def build_params(cfg: Config, episodes: Episodes, with_followers: bool = True, repeat: int = 1,
+                 episode_ids: Sequence[int] | None = None) -> SimParams:
     """Everything the rollout needs for ``repeat`` copies of ``episodes`` (row ``s * E + e`` is episode e):
-    the plans are computed once per episode, the per-row parameters tiled."""
+    the plans are computed once per episode, the per-row parameters tiled. ``episode_ids``: the episode numbers
+    of ``episodes`` (default 0 .. E-1), which pick each episode's own mismatch draw under ``plant=hydro``."""
     c, cur, pl, s = cfg.controller, cfg.current, cfg.plant, cfg.scenario
+    n_episodes = episodes.size
     plans = episodes.plan_list()
     grid = plan_grid(plans, np.arange(s.n_steps) * s.dt, s.pitch_on_path)
     rows = np.tile(np.arange(episodes.size), repeat)
@@ -158,17 +188,23 @@ def build_params(cfg: Config, episodes: Episodes, with_followers: bool = True, r
             variation=cur.variation, frequency=cur.variation_frequency,
             gains=1.0 / np.asarray(cur.time_constants_s, dtype=float),
         )
+    offsets = formation_offsets(cfg.formation) if with_followers else np.zeros((0, 3))
+    hydro = None
+    if pl.kind is PlantKind.hydro:
+        ids = range(n_episodes) if episode_ids is None else episode_ids
+        delta = np.tile(mismatch_draw(cfg, ids, 1 + offsets.shape[0]), (repeat, 1, 1))
+        hydro = hydro_params(cfg, delta, current)
     plant = PlantParams(
         damping=pl.damping, amplitude=pl.amplitude, frequency=pl.frequency,
         sin_weights=np.asarray(pl.sin_weights, float), cos_weights=np.asarray(pl.cos_weights, float),
-        phase=episodes.plant_phase, current=current, substeps=pl.substeps,
+        phase=episodes.plant_phase, current=None if hydro is not None else current, substeps=pl.substeps,
+        hydro=hydro,
     )
     controller = ControllerParams(
         c1=c.c1, k=c.k, h=c.h, beta=c.beta, phi=c.phi, switching=c.switching.value,
         centres=np.asarray(c.centres, float), width=c.width, gamma=c.gamma, sigma=c.sigma, dt=cfg.scenario.dt,
-        w0=c.w0,
+        w0=c.w0, rbf=c.rbf,
     )
-    offsets = formation_offsets(cfg.formation) if with_followers else np.zeros((0, 3))
     return SimParams(
         dt=s.dt, n_steps=s.n_steps, plan=grid, plan_rows=rows, speed=speed, plant=plant, controller=controller,
         offsets=offsets, compensate_current=c.compensate_current,

@@ -16,7 +16,8 @@ from uuvgrukf.estimators.base import Estimator, StepInputs
 from uuvgrukf.kernels.controller import control_step
 from uuvgrukf.kernels.current import disturbance
 from uuvgrukf.kernels.formation import follower_desired
-from uuvgrukf.kernels.plant import plant_step
+from uuvgrukf.kernels.hydro import linearising_tau
+from uuvgrukf.kernels.plant import advance
 from uuvgrukf.sim.params import SimParams
 
 
@@ -42,6 +43,8 @@ class Record:
     eta_dot_d: np.ndarray  # (B, T, N, 5)
     hat: np.ndarray  # (B, T, F, 10) the leader estimate each follower used
     u_lin: np.ndarray  # (B, T, N, 5) linearised control input
+    tau: np.ndarray  # (B, T, N, 5) applied body forces and moments [N, N m] (plant=hydro; NaN under plant=fl)
+    saturated: np.ndarray  # (B, T, N) bool: an actuator limit cut tau in that control period
     broadcast: np.ndarray  # (T,)
     received: np.ndarray  # (B, T, F)
     yaw_cmd: np.ndarray  # (B, T) the leader plan's commanded (unsmoothed) yaw rate
@@ -51,11 +54,11 @@ class Record:
 
 
 def record_bytes(batch: int, steps: int, vehicles: int) -> int:
-    """Bytes of the :class:`Record` of one rollout: five ``(B, T, N, 5)`` and one ``(B, T, F, 10)`` float64
-    arrays, the ``(B, T, F)`` received mask, the two ``(B, T)`` commands, and the plan grid (at most one
-    ``(T, 17)`` block per row)."""
+    """Bytes of the :class:`Record` of one rollout: six ``(B, T, N, 5)`` and one ``(B, T, F, 10)`` float64
+    arrays, the ``(B, T, F)`` received and ``(B, T, N)`` saturated masks, the two ``(B, T)`` commands, and the
+    plan grid (at most one ``(T, 17)`` block per row)."""
     F = vehicles - 1
-    return batch * steps * (5 * vehicles * 5 * 8 + F * 10 * 8 + F + 2 * 8 + 17 * 8)
+    return batch * steps * (6 * vehicles * 5 * 8 + F * 10 * 8 + F + vehicles + 2 * 8 + 17 * 8)
 
 
 def rollout(
@@ -74,7 +77,8 @@ def rollout(
     assert inputs.broadcast.shape == (T,) and inputs.received.shape == (B, T, F)
     broadcast_index = np.cumsum(inputs.broadcast) - 1  # packet number m at broadcast steps
 
-    rec = {name: np.empty((B, T, N, 5)) for name in ("eta", "eta_dot", "eta_d", "eta_dot_d", "u_lin")}
+    rec = {name: np.empty((B, T, N, 5)) for name in ("eta", "eta_dot", "eta_d", "eta_dot_d", "u_lin", "tau")}
+    rec["saturated"] = np.empty((B, T, N), dtype=bool)
     hat = np.empty((B, T, F, 10))
     eta, eta_dot = eta0.copy(), eta_dot0.copy()
     W_hat = np.full((B, N, 5, params.controller.centres.shape[0]), params.controller.w0)
@@ -86,6 +90,10 @@ def rollout(
     silent = np.zeros((B, F), dtype=bool)
     offsets = params.offsets
     d_known = None
+    hydro = params.plant.hydro
+    current = params.plant.current if hydro is None else hydro.current
+    # the rate limit's previous thrust at t = 0: the trim that holds the initial state (u_lin = 0)
+    tau = np.zeros((B, N, 5)) if hydro is None else linearising_tau(hydro.nominal, eta, eta_dot, np.zeros((B, N, 5)))
     report_every = max(1, T // 100)
     plan, rows = (params.plan.eta, params.plan.eta_dot, params.plan.eta_ddot), params.plan_rows
 
@@ -117,16 +125,17 @@ def rollout(
             rec["eta_d"][:, k, 1:], rec["eta_dot_d"][:, k, 1:] = d_eta[:, 1], d_dot[:, 1]
         rec["eta_d"][:, k, 0], rec["eta_dot_d"][:, k, 0] = plan_eta, plan_dot
 
-        if params.compensate_current and params.plant.current is not None:
-            d_known = disturbance(params.plant.current, eta, t)
+        if params.compensate_current and current is not None:
+            d_known = disturbance(current, eta, t)
         u_lin, W_hat = control_step(params.controller, W_hat, eta, eta_dot, des_eta, des_dot, des_ddot, d_known)
 
         rec["eta"][:, k], rec["eta_dot"][:, k], rec["u_lin"][:, k] = eta, eta_dot, u_lin
         hat[:, k] = X_hat
         if not (np.isfinite(u_lin).all() and np.isfinite(X_hat).all()):
             _raise_non_finite(u_lin, X_hat, t, row_names)
-        if k + 1 < T:
-            eta, eta_dot = plant_step(params.plant, eta, eta_dot, u_lin, t, dt)
+        eta, eta_dot, tau, rec["saturated"][:, k] = advance(params.plant, eta, eta_dot, u_lin, tau, t, dt,
+                                                             step=k + 1 < T)
+        rec["tau"][:, k] = tau
         if progress is not None and (k % report_every == 0 or k == T - 1):
             progress(k + 1)
 

@@ -20,7 +20,14 @@ import yaml
 from uuvgrukf import __version__
 from uuvgrukf.analysis import estimate
 from uuvgrukf.analysis import metrics as M
-from uuvgrukf.analysis.stats import by_follower, comparison_summary, estimate_by_age, paired_summary, summarise
+from uuvgrukf.analysis.stats import (
+    by_follower,
+    comparison_summary,
+    episode_stats,
+    estimate_by_age,
+    paired_summary,
+    summarise,
+)
 from uuvgrukf.config import GRU_ESTIMATORS, ChannelKind, Config, LeaderMode, to_dict
 from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.registry import build_estimator
@@ -29,7 +36,7 @@ from uuvgrukf.predictor.card import card_path
 from uuvgrukf.predictor.coverage import out_of_distribution
 from uuvgrukf.progress import progress
 from uuvgrukf.runtime import RunInfo, available_memory_bytes
-from uuvgrukf.schema import OUTPUTS, RUN_KIND, RUN_SCHEMA_VERSION
+from uuvgrukf.schema import OUTPUTS, RUN_KIND, RUN_SCHEMA_VERSION, TAU_COLUMNS
 from uuvgrukf.sim.params import build_params, drawn_episodes, initial_state, nominal_episodes
 from uuvgrukf.sim.rollout import Record, RolloutInputs, record_bytes, rollout
 from uuvgrukf.state import STATE, expand_groups
@@ -111,9 +118,26 @@ def load_predictor_for(cfg: Config):
             f"channel.broadcast_period_s ({cfg.channel.broadcast_period_s}) for the GRU estimators"
         )
     predictor = load_predictor(cfg.paths.model, cfg.predictor)
+    if getattr(predictor, "target", "next") == "residual":
+        # R_j never below the packet noise the history was made of (the kinematic Q_j stays as calibrated)
+        noise = 0.0 if cfg.channel.noise is None else expand_groups(cfg.channel.noise) ** 2
+        return replace(predictor, R=np.maximum(predictor.R, noise))
     # R_gru = the validation residuals floored with THIS run's floor (MATH §7), so the floor can be changed or
     # swept without retraining
     return replace(predictor, r_gru=np.maximum(predictor.r_gru_raw, r_gru_floor(cfg)))
+
+
+def gru_calibration(cfg: Config, predictor) -> dict:
+    """What the run's GRU estimators used: R_gru and its floor (the paper design), or R_j, Q_j and the gains
+    per horizon (the residual design)."""
+    if predictor is None:
+        return {"r_gru": None, "r_gru_floor": None}
+    if getattr(predictor, "target", "next") == "residual":
+        return {"r_gru": None, "r_gru_floor": None, "predictor_design": "residual",
+                "horizons_s": list(predictor.horizons_s), "R_per_horizon": np.asarray(predictor.R).tolist(),
+                "Q_per_horizon": np.asarray(predictor.Q).tolist(), "gains": np.asarray(predictor.gains).tolist()}
+    return {"r_gru": [float(v) for v in predictor.r_gru], "r_gru_floor": [float(v) for v in r_gru_floor(cfg)],
+            "predictor_design": "next"}
 
 
 def training_coverage(cfg: Config, predictor) -> list[str]:
@@ -140,7 +164,7 @@ def simulate(
         predictor = load_predictor_for(cfg)
     S, n = len(names), len(episodes)
     leaders = drawn_episodes(cfg, episodes) if cfg.evaluate.leader is LeaderMode.drawn else nominal_episodes(cfg, n)
-    params = build_params(cfg, leaders, repeat=S)
+    params = build_params(cfg, leaders, repeat=S, episode_ids=episodes)
     eta0, eta_dot0 = initial_state(cfg, params)
     F = params.n_vehicles - 1
     broadcast, received, noise = draw_channel(cfg, E, F)
@@ -192,6 +216,7 @@ def metrics_table(cfg: Config, rec: Record, names: list[str], E: int, first: int
     cols |= {k: v.ravel() for k, v in values.items()}
     cols["min_separation_m"] = np.repeat(sep.ravel(), 10)
     cols["realised_loss_rate"] = np.repeat(loss.ravel(), 10)
+    cols["saturated_fraction"] = np.repeat(M.saturated_fraction(rec.saturated)[:, 1:].ravel(), 10)
     cols |= {k: np.repeat(v.ravel(), 10) for k, v in per_follower.items()}  # per follower, as the separation
     return pd.DataFrame(cols)
 
@@ -227,9 +252,19 @@ def timeseries_table(rec: Record, names: list[str], E: int, n_save: int, first: 
     cols["dive_cmd"] = np.repeat(rec.dive_cmd[rows][:, None, :], N, 1).ravel()
     cols["broadcast"] = np.tile(rec.broadcast, R * N)
     cols["received"] = received.transpose(order).ravel()
+    cols |= plant_columns(rec, rows)
     for name, v in rec.extras.items():  # per-step estimator outputs (imm_p_<mode>): NaN for the leader, other rows
         cols[name] = np.concatenate([np.full((R, T, 1), np.nan), v[rows]], 2).transpose(order).ravel()
     return pd.DataFrame(cols)
+
+
+def plant_columns(rec: Record, rows: np.ndarray) -> dict[str, np.ndarray]:
+    """The time-series columns of the plant for record ``rows``: the applied tau per DOF (``tau_surge`` ...
+    ``tau_yaw`` [N, N m], NaN under plant=fl) and ``saturated``, in :func:`timeseries_table`'s row order."""
+    order = (0, 2, 1)
+    cols = {name: rec.tau[rows][..., j].transpose(order).ravel() for j, name in enumerate(TAU_COLUMNS)}
+    cols["saturated"] = rec.saturated[rows].transpose(order).ravel()
+    return cols
 
 
 def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None = None) -> dict:
@@ -247,11 +282,12 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
     predictor = load_predictor_for(cfg) if any(n in GRU_ESTIMATORS for n in ev.estimators) else None
     ood = training_coverage(cfg, predictor)
     chunk = ev.chunk_episodes or ev.episodes
-    tables, series = [], []
+    tables, series, leader_saturated = [], [], []
     for first in range(0, ev.episodes, chunk):
         episodes = range(first, min(first + chunk, ev.episodes))
         rec, names, n = simulate(cfg, show_progress=ev.progress, predictor=predictor, episodes=episodes)
         tables.append(metrics_table(cfg, rec, names, n, first))
+        leader_saturated.append(M.saturated_fraction(rec.saturated[:n, :, :1])[:, 0])  # the same in every row
         if first == 0 or first < ev.save_timeseries:
             series.append(timeseries_table(rec, names, n, ev.save_timeseries - first, first))
         del rec
@@ -268,13 +304,13 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
         "channel": to_dict(cfg.channel), "transition": cfg.kalman.transition.value,
         "features": cfg.predictor.features.value, "threads": info.threads, "wall_s": None,
         "overrides": list(info.overrides), "sweep": info.sweep,
-        "r_gru": None if predictor is None else [float(v) for v in predictor.r_gru],
-        "r_gru_floor": None if predictor is None else [float(v) for v in r_gru_floor(cfg)],
+        **gru_calibration(cfg, predictor),
         "model_card": None if predictor is None else str(card_path(cfg.paths.model)),
         "out_of_distribution": ood,
         "summary": summarise(table, names), "comparison": comparison_summary(table, names),
         "paired": paired_summary(table, names), "followers": by_follower(table, names),
         "estimate_by_age": estimate_by_age(table, names),
+        "leader": {"saturated_fraction": episode_stats(np.concatenate(leader_saturated)).to_dict()},
     }
     summary["wall_s"] = time.perf_counter() - start
     out = Path(out_dir)

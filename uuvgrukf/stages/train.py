@@ -8,7 +8,7 @@ import time
 import numpy as np
 
 from uuvgrukf import __version__, config
-from uuvgrukf.config import Config
+from uuvgrukf.config import Config, PredictorTarget
 from uuvgrukf.dataset import SCHEMA_VERSION, LeaderDataset, read_dataset
 from uuvgrukf.errors import UserError
 from uuvgrukf.io import ensure_writable, write_json_atomic
@@ -17,6 +17,7 @@ from uuvgrukf.predictor.checkpoint import save_checkpoint
 from uuvgrukf.predictor.coverage import training_ranges
 from uuvgrukf.predictor.features import history_length, make_windows, resample
 from uuvgrukf.predictor.training import fit, validation_report
+from uuvgrukf.stages.train_residual import run_train_residual
 from uuvgrukf.state import expand_groups
 
 log = logging.getLogger(__name__)
@@ -104,6 +105,8 @@ def run_train(cfg: Config) -> dict:
     ds = read_dataset(cfg.paths.dataset)
     ensure_writable(cfg.paths.model)
     ensure_writable(card_path(cfg.paths.model))
+    if p.target is PredictorTarget.residual:
+        return run_train_residual(cfg, ds, start)
     train, val, split = _split(ds, cfg)
     log.info("training on %d windows, validating on %d (%s)", len(train[0]), len(val[0]), split)
     model, normaliser, history = fit(p, tr, train[:2], val[:2], cfg.seed)
