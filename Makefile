@@ -76,11 +76,11 @@ plant: $(STAMP) ## §5.1 + §5.2 on plant=hydro (mismatch 0/0.2/0.4, RBF on/off)
 	@test -f data/models/gru.pt || { echo "error: no model at data/models/gru.pt; run make demo (or uuvgrukf generate && uuvgrukf train) first"; exit 2; }
 	$(BIN)/python benchmarks/plant.py $(ARGS)
 
-# make families (issue 10): 600-s episodes (generate and evaluate) instead of the default 1500 s, so that generate +
-# train + the 10-job sweep finish in about 10 minutes on 2 cores (defaults: over 15); override FAM_ARGS / FAM_EPISODES
+# make families (issue 10) on the defaults (1500-s episodes, 20 per job): generate + train + the 10-job sweep took
+# 11 minutes on this 2-core machine beside other jobs; FAM_ARGS=scenario.duration_s=600 (generate and evaluate) took 7
 FAM_DIR      := data/families
 FAM_PATHS    := paths.dataset=$(FAM_DIR)/leader.parquet paths.model=$(FAM_DIR)/gru.pt
-FAM_ARGS     ?= scenario.duration_s=600
+FAM_ARGS     ?=
 FAM_EPISODES ?= 20
 families: $(STAMP) ## mixed-family GRU, then every scenario kind x loss 0.1/0.3 x the five estimators on drawn plans
 	$(BIN)/uuvgrukf generate generate.families=[paper,lawnmower,waypoints,yoyo,random] $(FAM_PATHS) $(FAM_ARGS) hydra.run.dir=$(FAM_DIR)/logs/generate
