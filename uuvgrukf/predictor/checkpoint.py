@@ -92,12 +92,7 @@ def load_predictor(path: str | Path, predictor_cfg: PredictorConfig) -> TrainedG
     if saved.target is PredictorTarget.residual:
         return _load_residual(path, ckpt, saved)
     model = GRUPredictor(N_STATE, saved.hidden, saved.layers, N_STATE)
-    try:
-        model.load_state_dict(ckpt["state_dict"])
-        normaliser = Normaliser.from_dict(ckpt["normaliser"])
-        r_gru, r_gru_raw = (np.asarray(ckpt[k], dtype=float) for k in ("r_gru", "r_gru_raw"))
-    except (KeyError, RuntimeError, TypeError, ValueError) as exc:
-        raise UserError(f"{path}: checkpoint is incomplete or inconsistent: {exc}") from None
+    normaliser, (r_gru, r_gru_raw) = _restore(path, ckpt, model, ("r_gru", "r_gru_raw"))
     if r_gru.shape != (10,):
         raise UserError(f"{path}: checkpoint R_gru has shape {r_gru.shape}, expected (10,)")
     model.eval()
@@ -108,13 +103,17 @@ def load_predictor(path: str | Path, predictor_cfg: PredictorConfig) -> TrainedG
 def _load_residual(path: Path, ckpt: dict, saved: PredictorConfig) -> ResidualGRU:
     n_h = len(saved.horizons_s)
     model = GRUPredictor(N_IN, saved.hidden, saved.layers, n_h * N_STATE * (2 if saved.variance else 1))
-    try:
-        model.load_state_dict(ckpt["state_dict"])
-        normaliser = Normaliser.from_dict(ckpt["normaliser"])
-        R, Q = (np.asarray(ckpt[k], dtype=float) for k in ("R", "Q"))
-    except (KeyError, RuntimeError, TypeError, ValueError) as exc:
-        raise UserError(f"{path}: checkpoint is incomplete or inconsistent: {exc}") from None
+    normaliser, (R, Q) = _restore(path, ckpt, model, ("R", "Q"))
     if R.shape != (n_h, N_STATE) or Q.shape != (n_h, N_STATE):
         raise UserError(f"{path}: checkpoint R and Q have shapes {R.shape}, {Q.shape}, expected ({n_h}, 10)")
     return ResidualGRU(inference_copy(model), normaliser, saved.window, saved.sample_period_s, saved.horizons_s,
                        saved.symmetric, saved.variance, R, Q, ranges=ckpt.get("ranges"))
+
+
+def _restore(path: Path, ckpt: dict, model: GRUPredictor, arrays: tuple[str, ...]):
+    """Load the weights into ``model``; return the normaliser and the named float arrays of the checkpoint."""
+    try:
+        model.load_state_dict(ckpt["state_dict"])
+        return Normaliser.from_dict(ckpt["normaliser"]), [np.asarray(ckpt[k], dtype=float) for k in arrays]
+    except (KeyError, RuntimeError, TypeError, ValueError) as exc:
+        raise UserError(f"{path}: checkpoint is incomplete or inconsistent: {exc}") from None
