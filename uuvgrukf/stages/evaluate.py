@@ -36,7 +36,7 @@ from uuvgrukf.predictor.card import card_path
 from uuvgrukf.predictor.coverage import out_of_distribution
 from uuvgrukf.progress import progress
 from uuvgrukf.runtime import RunInfo, available_memory_bytes
-from uuvgrukf.schema import OUTPUTS, RUN_KIND, RUN_SCHEMA_VERSION, TAU_COLUMNS
+from uuvgrukf.schema import OUTPUTS, RUN_KIND, RUN_SCHEMA_VERSION, TAU_COLUMNS, TIMESERIES_COLUMNS
 from uuvgrukf.sim.params import build_params, drawn_episodes, initial_state, nominal_episodes
 from uuvgrukf.sim.rollout import Record, RolloutInputs, record_bytes, rollout
 from uuvgrukf.state import STATE, expand_groups
@@ -73,13 +73,15 @@ def draw_channel(cfg: Config, n_episodes: int, n_followers: int) -> tuple[np.nda
 def memory_needed(cfg: Config) -> int:
     """Bytes evaluate allocates at its peak: the largest chunk's record, the metric temporaries over it
     (errors of every vehicle, follower copies, the pairwise distances of min_separation) and the saved time
-    series (about 46 float64 columns, held as a DataFrame and once more while Parquet encodes it)."""
+    series (every time-series column plus the imm's mode probabilities, 8 bytes each, held as a DataFrame and
+    once more while Parquet encodes it)."""
     ev, s = cfg.evaluate, cfg.scenario
     S, T = len(ev.estimators), s.n_steps
     N = cfg.formation.n_followers + 1
     rows = S * min(ev.chunk_episodes or ev.episodes, ev.episodes)
     metric_temps = rows * T * 8 * (N * 20 + (N - 1) * 30 + N * N * 4)
-    saved = S * min(ev.save_timeseries, ev.episodes) * N * T * 46 * 8 * 2
+    columns = len(TIMESERIES_COLUMNS) + len(cfg.kalman.imm_models)
+    saved = S * min(ev.save_timeseries, ev.episodes) * N * T * columns * 8 * 2
     return record_bytes(rows, T, N) + metric_temps + saved
 
 
