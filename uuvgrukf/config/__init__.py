@@ -1,7 +1,8 @@
 """Typed configuration: plain values, validated once at the CLI edge (DESIGN §10).
 
-- :mod:`uuvgrukf.config.groups` and :mod:`uuvgrukf.config.scenario`: one frozen dataclass per concern
-  (``conf/<group>/*.yaml`` mirrors them), each with its own ``check()`` (:mod:`uuvgrukf.config.rules`);
+- :mod:`uuvgrukf.config.groups`, :mod:`uuvgrukf.config.scenario` and :mod:`uuvgrukf.config.learning`: one
+  frozen dataclass per concern (``conf/<group>/*.yaml`` mirrors them), each with its own ``check()``
+  (:mod:`uuvgrukf.config.rules`);
 - :mod:`uuvgrukf.config.checks`: :func:`validate`, the group checks plus the rules across groups;
 - :mod:`uuvgrukf.config.load`: :func:`load` (plain dict -> validated :class:`Config`) and :func:`to_dict`.
 """
@@ -18,21 +19,23 @@ from uuvgrukf.config.groups import (
     ControllerConfig,
     CurrentConfig,
     EvaluateConfig,
-    Features,
     FormationConfig,
     GenerateConfig,
-    HistoryKind,
     KalmanConfig,
     KFBackendKind,
     LeaderMode,
     MetricsConfig,
     PathsConfig,
     PlantConfig,
+    Switching,
+    Transition,
+)
+from uuvgrukf.config.learning import (
+    Features,
+    HistoryKind,
     PredictorConfig,
     PredictorTarget,
-    Switching,
     TrainConfig,
-    Transition,
 )
 from uuvgrukf.config.load import load, to_dict
 from uuvgrukf.config.scenario import (

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 
-from uuvgrukf.config.groups import Config, Features, PredictorTarget, require
+from uuvgrukf.config.groups import Config
+from uuvgrukf.config.learning import Features, PredictorTarget
+from uuvgrukf.config.rules import require
 from uuvgrukf.timegrid import steps_per
 
 

@@ -12,6 +12,7 @@ import enum
 import math
 from dataclasses import dataclass, field
 
+from uuvgrukf.config.learning import PredictorConfig, TrainConfig
 from uuvgrukf.config.rules import require, require_positive, require_range
 from uuvgrukf.config.scenario import ScenarioConfig
 
@@ -42,29 +43,6 @@ class KFBackendKind(enum.Enum):
 
     batched = "batched"
     filterpy = "filterpy"
-
-
-class PredictorTarget(enum.Enum):
-    """What the GRU predicts: the next state (the paper's design) or the residual of the kinematic prediction
-    at several horizons (uuvgrukf.predictor.residual)."""
-
-    next = "next"
-    residual = "residual"
-
-
-class HistoryKind(enum.Enum):
-    """The GRU's history: ``plain`` (packets and, at losses, the estimates) or ``flagged`` (packets, kinematic
-    fills at losses and a received flag per slot; never an estimate)."""
-
-    plain = "plain"
-    flagged = "flagged"
-
-
-class Features(enum.Enum):
-    """GRU features (MATH §6): the paper's z-scored [eta; eta_dot] or heading-frame increments."""
-
-    absolute = "absolute"
-    increment = "increment"
 
 
 class LeaderMode(enum.Enum):
@@ -252,65 +230,6 @@ class KalmanConfig:
                 f"kalman.imm_switch must be in (0, 1), got {self.imm_switch}")
         require(self.imm_mu0 is None or (len(self.imm_mu0) == n and all(p > 0 for p in self.imm_mu0)),
                 f"kalman.imm_mu0: expected null or {n} positive values (one per kalman.imm_models)")
-
-
-@dataclass(frozen=True)
-class PredictorConfig:
-    features: Features = Features.increment
-    hidden: int = 128
-    layers: int = 1
-    window: int = 10  # W samples at the broadcast spacing
-    sample_period_s: float = 4.0  # spacing of the GRU samples [s]
-    # mirror-equivariant prediction: average f(x) with the mirror of f(mirrored x) (increment features only)
-    symmetric: bool = True
-    target: PredictorTarget = PredictorTarget.next  # residual: the second design (conf/predictor/residual.yaml)
-    history: HistoryKind = HistoryKind.plain  # flagged goes with target=residual
-    horizons_s: list[float] = field(default_factory=lambda: [4.0])  # residual: direct heads, k * sample_period_s
-    variance: bool = False  # residual: a variance head trained with the Gaussian negative log-likelihood
-
-    def check(self) -> None:
-        require(self.hidden >= 1 and self.layers >= 1, "predictor.hidden and predictor.layers must be >= 1")
-        require(self.window >= 1, f"predictor.window must be >= 1, got {self.window}")
-        require(self.sample_period_s > 0, f"predictor.sample_period_s must be > 0, got {self.sample_period_s}")
-        residual = self.target is PredictorTarget.residual
-        require(residual == (self.history is HistoryKind.flagged),
-                "predictor.history=flagged goes with predictor.target=residual (and plain with next)")
-        require(not self.variance or residual, "predictor.variance=true needs predictor.target=residual")
-        if residual:
-            require(self.features is Features.increment, "predictor.target=residual needs predictor.features=increment")
-            expected = [self.sample_period_s * (k + 1) for k in range(len(self.horizons_s))]
-            require(len(self.horizons_s) >= 1 and all(abs(a - b) < 1e-9 for a, b in zip(self.horizons_s, expected,
-                                                                                         strict=True)),
-                    f"predictor.horizons_s must be 1, 2, ... times predictor.sample_period_s, got {self.horizons_s}")
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    epochs: int = 5
-    lr: float = 1e-3
-    lr_step: int = 2  # StepLR step_size [epochs]
-    lr_gamma: float = 0.1
-    batch_size: int = 16
-    drop_last: bool = True
-    clip: float = 1.0  # per-parameter L2 gradient threshold (MATLAB 'l2norm')
-    weight_decay: float = 1e-4  # coupled L2 on weight tensors only
-    shuffle: bool = True  # one seeded shuffle ('once')
-    # paper preset: train on the first fraction of the paper trajectory's windows, validate on the rest
-    single_trajectory: bool = False
-    train_fraction: float = 0.8
-    # also fit on the mirror image (left turn <-> right turn) of every training window (doubles the training
-    # time; the default dataset already draws both turn directions); increment features only
-    mirror: bool = False
-    loss_rate_range: list[float] = field(default_factory=lambda: [0.0, 0.5])  # residual: random-mask training
-
-    def check(self) -> None:
-        require(self.epochs >= 1, f"train.epochs must be >= 1, got {self.epochs}")
-        require(self.batch_size >= 1, f"train.batch_size must be >= 1, got {self.batch_size}")
-        require(self.lr_step >= 1, f"train.lr_step must be >= 1, got {self.lr_step}")
-        require_positive(self, "train", ("lr", "clip"))
-        require(0 < self.train_fraction < 1, f"train.train_fraction must be in (0, 1), got {self.train_fraction}")
-        require_range("train.loss_rate_range", self.loss_rate_range, lo=0.0)
-        require(self.loss_rate_range[1] < 1, "train.loss_rate_range must stay below 1")
 
 
 @dataclass(frozen=True)
