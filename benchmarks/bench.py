@@ -1,90 +1,211 @@
-"""``make bench``: throughput ratios measured in one process (DESIGN §12). Never asserted in tests.
+"""``make bench``: the numba and numpy backends side by side, measured in one process (issue 13). Never asserted.
 
-Prints, for the paper scenario: vehicle-steps per second at B = 1 and at a large batch and the per-episode cost
-ratio; the batched vs filterpy KF backend ratio; GRU training time per epoch; and the end-to-end pipeline time.
-Usage: python benchmarks/bench.py [--duration 300] [--batch 256] [--skip-pipeline]
+Prints, for the paper scenario:
+
+1. vehicle-steps per second of the rollout (streaming metrics, no per-step record kept) for numpy and numba at
+   B = 1, 16, 256, 1024, with the ideal estimator alone and with the five paper estimators stacked, and the ratio;
+2. the Kalman filter per filter-step (predict every step, an update every broadcast) for filterpy, the numpy
+   batched backend and the compiled kernel, at B = 1024 filters on one thread;
+3. the kernel's compile time from cold (an empty cache directory) and from the cache, each in a fresh process;
+4. the default evaluate (20 episodes x 5 estimators x 1500 s) as a user runs it: wall time and peak resident
+   memory, with ``evaluate.save_timeseries=1`` (the default) and ``=0``, and with ``sim.backend=numpy``;
+5. GRU training time per epoch.
+
+Usage: python benchmarks/bench.py [--duration 300] [--skip-evaluate] [--skip-numpy-large]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import platform
 import subprocess
 import sys
 import tempfile
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
-from uuvgrukf.config import Config, KFBackendKind
-from uuvgrukf.estimators.base import Ideal
+from uuvgrukf.config import PAPER_ESTIMATORS, Config, KalmanConfig
 from uuvgrukf.estimators.kf_backends import make_backend
+from uuvgrukf.estimators.registry import build_estimator
+from uuvgrukf.kernels import channel
 from uuvgrukf.kernels.kalman import transition_matrix
 from uuvgrukf.runtime import apply_threads
 from uuvgrukf.sim.params import build_params, initial_state, nominal_episodes
 from uuvgrukf.sim.rollout import RolloutInputs, rollout
+from uuvgrukf.stages.evaluate import stream_spec
+from uuvgrukf.state import expand_groups
+
+ROOT = Path(__file__).resolve().parents[1]
+MODEL = ROOT / "data" / "models" / "gru.pt"
 
 
-def timed(fn, repeat: int = 1) -> float:
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+class Extrapolating:
+    """Stand-in for the GRU when no trained model exists: linear extrapolation of the last two samples."""
+
+    history_length = 3
+    r_gru = expand_groups(KalmanConfig().r_gru_floor)
+
+    def predict(self, histories: np.ndarray) -> np.ndarray:
+        return 2.0 * histories[:, -1] - histories[:, -2]
 
 
-def rollout_seconds(cfg: Config, batch: int) -> tuple[float, int]:
-    p = build_params(cfg, nominal_episodes(cfg, batch))
+def machine() -> str:
+    cpu = "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import numba
+
+    return (f"{cpu}, {os.cpu_count()} cores; Python {platform.python_version()}, numpy {np.__version__}, "
+            f"numba {numba.__version__}")
+
+
+def rollout_rate(cfg: Config, batch: int, names: list[str], backend: str, predictor) -> float:
+    """Vehicle-steps per second of one rollout of ``batch`` rows (the estimators of ``names`` share them)."""
+    per = max(1, batch // len(names))
+    p = build_params(cfg, nominal_episodes(cfg, per), repeat=len(names))
     eta0, eta_dot0 = initial_state(cfg, p)
-    T, F = p.n_steps, p.n_vehicles - 1
-    inputs = RolloutInputs(broadcast=np.zeros(T, bool), received=np.zeros((batch, T, F), bool))
-    return timed(lambda: rollout(p, Ideal(), eta0, eta_dot0, inputs)), batch * T * p.n_vehicles
+    B, T, F = p.batch, p.n_steps, p.n_vehicles - 1
+    broadcast = channel.broadcast_steps(T, cfg.scenario.dt, cfg.channel.broadcast_period_s)
+    rng = np.random.default_rng(0)
+    lost = channel.bernoulli_lost(rng, (B, int(broadcast.sum()), F), cfg.channel.loss_rate)
+    inputs = RolloutInputs(broadcast=broadcast, received=channel.received_mask(broadcast, lost))
+    est = build_estimator(cfg, names, per, predictor)
+    spec = stream_spec(cfg, p, names, per)
+    t0 = time.perf_counter()
+    rollout(p, est, eta0, eta_dot0, inputs, backend=backend, save_rows=np.zeros(0, np.int64), stream=spec)
+    return B * T * p.n_vehicles / (time.perf_counter() - t0)
 
 
-def kf_seconds(backend: str, rows: int, steps: int) -> float:
+def kf_per_step(backend: str, rows: int, steps: int) -> float:
+    """Seconds per filter-step of the Kalman family's work: predict every step, update every 40th."""
     rng = np.random.default_rng(0)
     A = transition_matrix(0.1)
-    kf = make_backend(backend, A=A, Q=1e-4 * np.eye(10), transition="kinematic", dt=0.1)
-    x = rng.normal(size=(rows, 2, 10)) * 0.1
-    P = np.broadcast_to(0.01 * np.eye(10), (rows, 2, 10, 10)).copy()
-    nu = np.tile([1.5, 0, 0, 0, 0.03], (rows, 2, 1))
-    R = 1e-6 * np.eye(10)
+    Q, R = 1e-4 * np.eye(10), 1e-6 * np.eye(10)
+    x = rng.normal(size=(rows, 10)) * 0.1
+    P = np.broadcast_to(0.01 * np.eye(10), (rows, 10, 10)).copy()
+    nu = np.tile([1.5, 0, 0, 0, 0.03], (rows, 1))
+    use = rng.random((steps // 40 + 1, rows)) > 0.1
+    if backend == "numba":
+        from benchmarks.kf_numba import kf_loop
 
-    def go():
-        xx, PP = x, P
-        for k in range(steps):
-            xx, PP = kf.predict(xx, PP, nu)
-            if k % 40 == 0:
-                xx, PP = kf.update(xx, PP, xx + 0.01, rng.random((rows, 2)) > 0.1, R)
+        kf_loop(x.copy(), P.copy(), nu, Q, R, use, 2, 0.1)  # compile
+        t0 = time.perf_counter()
+        kf_loop(x.copy(), P.copy(), nu, Q, R, use, steps, 0.1)
+        return (time.perf_counter() - t0) / (rows * steps)
+    kf = make_backend(backend, A=A, Q=Q, transition="kinematic", dt=0.1)
+    t0 = time.perf_counter()
+    xx, PP = x, P
+    for k in range(steps):
+        xx, PP = kf.predict(xx, PP, nu)
+        if k % 40 == 0:
+            xx, PP = kf.update(xx, PP, xx + 0.01, use[k // 40], R)
+    return (time.perf_counter() - t0) / (rows * steps)
 
-    return timed(go)
+
+def fresh_process_compile(cache_dir: str) -> float:
+    """The kernel's compile (or cache-load) time in a new process with ``NUMBA_CACHE_DIR=cache_dir``."""
+    code = ("import numpy as np; from dataclasses import replace; from uuvgrukf.config import Config;"
+            "from uuvgrukf.stages.evaluate import simulate;"
+            "c = Config(); c = replace(c, scenario=replace(c.scenario, duration_s=1.0),"
+            " evaluate=replace(c.evaluate, estimators=['ideal', 'hold', 'kf', 'imm'], episodes=1, progress=False));"
+            "print(simulate(c, show_progress=False)[0].compile_s)")
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    out = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def evaluate_run(tmp: str, *overrides: str) -> tuple[float, dict]:
+    """(wall seconds of the CLI process, its summary.json) for ``uuvgrukf evaluate`` with ``overrides``."""
+    run_dir = Path(tmp) / f"run{len(list(Path(tmp).glob('run*')))}"
+    cli = [sys.executable, "-c", "from uuvgrukf.cli import main; main()", "evaluate", f"hydra.run.dir={run_dir}",
+           "evaluate.progress=false", f"paths.model={MODEL}", *overrides]
+    t0 = time.perf_counter()
+    subprocess.run(cli, cwd=ROOT, check=True, capture_output=True)
+    wall = time.perf_counter() - t0
+    return wall, json.loads((run_dir / "summary.json").read_text())
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=300.0, help="simulated seconds per rollout")
-    ap.add_argument("--batch", type=int, default=256, help="the large batch size")
-    ap.add_argument("--skip-pipeline", action="store_true", help="skip the end-to-end CLI pipeline timing")
+    ap.add_argument("--duration", type=float, default=300.0, help="simulated seconds per throughput rollout")
+    ap.add_argument("--skip-evaluate", action="store_true", help="skip the default-evaluate timings")
+    ap.add_argument("--skip-numpy-large", action="store_true", help="numpy at B <= 256 only (B = 1024 is slow)")
     args = ap.parse_args()
-    apply_threads(os.cpu_count() or 1)
+    cores = os.cpu_count() or 1
+    apply_threads(cores)
     cfg = Config()
     cfg = replace(cfg, scenario=replace(cfg.scenario, duration_s=args.duration))
-    print(f"uuvgrukf benchmarks (paper scenario, {args.duration:g} s, dt = {cfg.scenario.dt} s, N = 3 vehicles)")
+    predictor, which = Extrapolating(), "a linear-extrapolation stand-in (no trained model found)"
+    if MODEL.exists():
+        from uuvgrukf.stages.evaluate import load_predictor_for
 
-    rollout_seconds(replace(cfg, scenario=replace(cfg.scenario, duration_s=10.0)), 1)  # warm-up
-    s1, vs1 = rollout_seconds(cfg, 1)
-    sb, vsb = rollout_seconds(cfg, args.batch)
-    per_ep_1, per_ep_b = s1, sb / args.batch
-    print(f"  rollout B=1:     {s1:7.2f} s  {vs1 / s1:12,.0f} vehicle-steps/s")
-    print(f"  rollout B={args.batch}:   {sb:7.2f} s  {vsb / sb:12,.0f} vehicle-steps/s")
-    print(f"  per-episode cost ratio B=1 / B={args.batch}: {per_ep_1 / per_ep_b:6.1f}x"
-          f"  (1500-s episode at B=1: {s1 * 1500 / args.duration:.1f} s)")
+        predictor, which = load_predictor_for(cfg), f"the trained GRU at {MODEL.relative_to(ROOT)}"
+    print(f"uuvgrukf benchmarks on {machine()}")
+    print(f"paper scenario, {args.duration:g} s per rollout, dt = {cfg.scenario.dt} s, N = 3 vehicles, "
+          f"loss 0.2 Bernoulli; GRU rows use {which}\n")
 
-    rows, steps = 4, 400
-    tb, tf = kf_seconds(KFBackendKind.batched.value, rows, steps), kf_seconds(KFBackendKind.filterpy.value, rows, steps)
-    print(f"  KF {rows}x2 filters, {steps} steps: batched {tb:.3f} s, filterpy {tf:.3f} s, ratio {tf / tb:.1f}x")
+    warm = replace(cfg, scenario=replace(cfg.scenario, duration_s=8.0))
+    rollout_rate(warm, 5, list(PAPER_ESTIMATORS), "numba", predictor)  # compile / load the kernel first
+
+    print("1. rollout throughput [vehicle-steps/s] (metrics streamed, no record kept)")
+    print(f"   {'estimators':<12} {'B':>5} {'numpy':>12} {'numba':>12} {'ratio':>7}")
+    for names, label in ((["ideal"], "ideal"), (list(PAPER_ESTIMATORS), "paper five")):
+        for batch in (1, 16, 256, 1024):
+            b = max(batch, len(names)) if label != "ideal" else batch
+            fast = rollout_rate(cfg, b, names, "numba", predictor)
+            if batch == 1024 and args.skip_numpy_large:
+                print(f"   {label:<12} {b:>5} {'-':>12} {fast:>12,.0f} {'-':>7}")
+                continue
+            short = cfg if batch <= 16 else replace(cfg, scenario=replace(cfg.scenario,
+                                                                          duration_s=min(args.duration, 100.0)))
+            slow = rollout_rate(short, b, names, "numpy", predictor)
+            print(f"   {label:<12} {b:>5} {slow:>12,.0f} {fast:>12,.0f} {fast / slow:>6.1f}x")
+
+    print("\n2. Kalman filter, B = 1024 filters, one thread [us per filter-step: predict + 1/40 update]")
+    apply_threads(1)
+    import numba
+
+    numba.set_num_threads(1)
+    t_fp = kf_per_step("filterpy", 64, 200)
+    t_np = kf_per_step("batched", 1024, 400)
+    t_nb = kf_per_step("numba", 1024, 4000)
+    print(f"   filterpy {t_fp * 1e6:8.2f}   numpy batched {t_np * 1e6:8.2f}   numba {t_nb * 1e6:8.2f}   "
+          f"(numba / numpy {t_np / t_nb:.1f}x, / filterpy {t_fp / t_nb:.0f}x; filterpy timed on 64 filters)")
+    numba.set_num_threads(cores)
+    apply_threads(cores)
+
+    print("\n3. kernel compile, fresh process each")
+    with tempfile.TemporaryDirectory() as cache:
+        cold = fresh_process_compile(cache)
+        cached = fresh_process_compile(cache)
+    print(f"   cold (empty cache) {cold:6.2f} s   from the cache {cached:6.2f} s")
+
+    if not args.skip_evaluate:
+        if not MODEL.exists():
+            print("\n4. default evaluate: skipped (no data/models/gru.pt; run make demo first)")
+        else:
+            print("\n4. default evaluate (20 episodes x 5 estimators x 1500 s, CLI process)")
+            with tempfile.TemporaryDirectory() as tmp:
+                for label, over in (("numba, save_timeseries=1", []),
+                                    ("numba, save_timeseries=0", ["evaluate.save_timeseries=0"]),
+                                    ("numba, save 0, 3000 s", ["evaluate.save_timeseries=0",
+                                                               "scenario.duration_s=3000"]),
+                                    ("numpy, save_timeseries=1", ["sim.backend=numpy"])):
+                    wall, s = evaluate_run(tmp, *over)
+                    t = s["timing"]
+                    print(f"   {label:<26} wall {wall:6.1f} s (in-process {t['wall_s']:5.1f} s: rollout "
+                          f"{t['rollout_s']:5.1f} s, compile/load {t['compile_s']:4.2f} s)   peak RSS "
+                          f"{s['peak_rss_mb']:7.0f} MB")
 
     from uuvgrukf.config import PathsConfig, TrainConfig
     from uuvgrukf.stages.generate import run_generate
@@ -98,22 +219,8 @@ def main() -> None:
         t0 = time.perf_counter()
         card = run_train(c)
         t_train = time.perf_counter() - t0
-        print(f"  GRU training (hidden 128, {card['n_train_windows']} windows, "
-              f"{card['batches_per_epoch']} batches/epoch): {t_train / 2:.2f} s per epoch (2 epochs, incl. setup)")
-
-    if not args.skip_pipeline:
-        with tempfile.TemporaryDirectory() as tmp:
-            cli = [sys.executable, "-c", "from uuvgrukf.cli import main; main()"]
-            t0 = time.perf_counter()
-            for stage in (["generate"], ["train"], ["evaluate", "hydra.run.dir=run"]):
-                subprocess.run([*cli, *stage, "debug=tiny"], cwd=tmp, check=True, capture_output=True)
-            t_tiny = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            subprocess.run([*cli, "evaluate", "evaluate.estimators=[ideal]", "evaluate.episodes=1",
-                            "hydra.run.dir=ideal"], cwd=tmp, check=True, capture_output=True)
-            t_ideal = time.perf_counter() - t0
-        print(f"  pipeline debug=tiny (generate + train + evaluate, 3 processes): {t_tiny:.1f} s")
-        print(f"  default ideal evaluate, 1 episode x 1500 s (CLI, incl. start-up and writing): {t_ideal:.1f} s")
+    print(f"\n5. GRU training (hidden 128, {card['n_train_windows']} windows, {card['batches_per_epoch']} "
+          f"batches/epoch): {t_train / 2:.2f} s per epoch (2 epochs, incl. setup)")
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ defaults:
   - metrics: default
   - evaluate: default
   - paths: default
+  - sim: default
   - _self_
   - experiment: null  # a preset under conf/experiment/ (a misspelt name is an error, not ignored)
   - debug: null

@@ -6,6 +6,7 @@ import os
 from dataclasses import dataclass, field
 
 _limits = None  # keep the threadpoolctl limiter alive for the life of the process
+_threads: int | None = None  # the count apply_threads set (numba's loop reads it when it starts)
 
 
 @dataclass(frozen=True)
@@ -49,8 +50,10 @@ def apply_threads(n: int, torch: bool = False) -> None:
 
     torch is imported only when asked for, so stages without a GRU never load it.
     """
-    global _limits
+    global _limits, _threads
     from threadpoolctl import threadpool_limits
+
+    _threads = n
 
     _limits = threadpool_limits(limits=n)
     os.environ["OMP_NUM_THREADS"] = str(n)
@@ -58,3 +61,19 @@ def apply_threads(n: int, torch: bool = False) -> None:
         import torch as _torch
 
         _torch.set_num_threads(n)
+
+
+def loop_threads(rows: int) -> int:
+    """Threads for the compiled loop over ``rows`` batch rows: what :func:`apply_threads` set (every core when
+    nothing did), never more rows than threads."""
+    n = _threads if _threads is not None else (os.cpu_count() or 1)
+    return max(1, min(n, rows))
+
+
+def peak_rss_mb() -> float:
+    """This process's peak resident memory so far [MB] (``getrusage``; Linux reports KiB)."""
+    import resource
+    import sys
+
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / 1024.0 if sys.platform != "darwin" else peak / 2.0**20

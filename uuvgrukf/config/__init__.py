@@ -27,6 +27,8 @@ from uuvgrukf.config.groups import (
     MetricsConfig,
     PathsConfig,
     PlantConfig,
+    SimBackend,
+    SimConfig,
     Switching,
     Transition,
 )
@@ -68,6 +70,8 @@ __all__ = [
     "LeaderMode",
     "MetricsConfig",
     "PathsConfig",
+    "SimBackend",
+    "SimConfig",
     "PlantConfig",
     "PredictorConfig",
     "PredictorTarget",

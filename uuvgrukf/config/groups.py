@@ -295,6 +295,23 @@ class EvaluateConfig:
         require(self.chunk_episodes is None or self.chunk_episodes >= 1, "evaluate.chunk_episodes must be >= 1 or null")
 
 
+class SimBackend(enum.Enum):
+    """Which implementation runs the time loop: the compiled numba kernel or the numpy reference."""
+
+    numba = "numba"
+    numpy = "numpy"
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """How the rollout runs (issue 13); the results do not depend on it beyond rounding (1e-12, tested)."""
+
+    backend: SimBackend = SimBackend.numba
+
+    def check(self) -> None:
+        pass
+
+
 @dataclass(frozen=True)
 class PathsConfig:
     dataset: str = "data/leader.parquet"
@@ -323,6 +340,7 @@ class Config:
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
     paths: PathsConfig = field(default_factory=PathsConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
 
     def check(self) -> None:
         require(self.seed >= 0, f"seed must be a non-negative integer, got {self.seed}")

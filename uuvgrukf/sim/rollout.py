@@ -11,6 +11,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from uuvgrukf.analysis.stream import StreamSpec, after_mask, finalise, follower_errors
+from uuvgrukf.analysis.stream import new as new_accumulators
+from uuvgrukf.analysis.stream import update as update_accumulators
 from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.base import Estimator, StepInputs
 from uuvgrukf.kernels.controller import control_step
@@ -34,29 +37,39 @@ class RolloutInputs:
 
 @dataclass(frozen=True)
 class Record:
-    """Everything recorded per step; vehicle 0 is the leader. Desired states are built from the TRUE leader."""
+    """What one rollout returns; vehicle 0 is the leader. Desired states are built from the TRUE leader.
+
+    The per-step arrays hold the saved rows only (``rows``; by default every row); ``metrics`` holds the
+    streaming metrics of every row (:func:`uuvgrukf.analysis.stream.finalise`) when a ``stream`` was given."""
 
     t: np.ndarray  # (T,)
-    eta: np.ndarray  # (B, T, N, 5)
-    eta_dot: np.ndarray  # (B, T, N, 5)
-    eta_d: np.ndarray  # (B, T, N, 5) leader: its plan; followers: Eq. 30 on the true leader
-    eta_dot_d: np.ndarray  # (B, T, N, 5)
-    hat: np.ndarray  # (B, T, F, 10) the leader estimate each follower used
-    u_lin: np.ndarray  # (B, T, N, 5) linearised control input
-    tau: np.ndarray  # (B, T, N, 5) applied body forces and moments [N, N m] (plant=hydro; NaN under plant=fl)
-    saturated: np.ndarray  # (B, T, N) bool: an actuator limit cut tau in that control period
+    eta: np.ndarray  # (R, T, N, 5)
+    eta_dot: np.ndarray  # (R, T, N, 5)
+    eta_d: np.ndarray  # (R, T, N, 5) leader: its plan; followers: Eq. 30 on the true leader
+    eta_dot_d: np.ndarray  # (R, T, N, 5)
+    hat: np.ndarray  # (R, T, F, 10) the leader estimate each follower used
+    u_lin: np.ndarray  # (R, T, N, 5) linearised control input
+    tau: np.ndarray  # (R, T, N, 5) applied body forces and moments [N, N m] (plant=hydro; NaN under plant=fl)
+    saturated: np.ndarray  # (R, T, N) bool: an actuator limit cut tau in that control period
     broadcast: np.ndarray  # (T,)
-    received: np.ndarray  # (B, T, F)
-    yaw_cmd: np.ndarray  # (B, T) the leader plan's commanded (unsmoothed) yaw rate
-    dive_cmd: np.ndarray  # (B, T) and dive rate
-    # per-step estimator outputs by name, (B, T, F), NaN in rows without them (the IMM's mode probabilities)
+    received: np.ndarray  # (R, T, F)
+    yaw_cmd: np.ndarray  # (R, T) the leader plan's commanded (unsmoothed) yaw rate
+    dive_cmd: np.ndarray  # (R, T) and dive rate
+    # per-step estimator outputs by name, (R, T, F), NaN in rows without them (the IMM's mode probabilities)
     extras: dict[str, np.ndarray] = field(default_factory=dict)
+    rows: np.ndarray | None = None  # (R,) the batch rows saved (None: all, in order)
+    metrics: dict[str, np.ndarray] | None = None  # streaming metrics of every row
+    backend: str = "numpy"
+    compile_s: float = 0.0  # numba: the first call's compile or cache-load time
+
+
+BACKENDS = ("numba", "numpy")
 
 
 def record_bytes(batch: int, steps: int, vehicles: int) -> int:
-    """Bytes of the :class:`Record` of one rollout: six ``(B, T, N, 5)`` and one ``(B, T, F, 10)`` float64
-    arrays, the ``(B, T, F)`` received and ``(B, T, N)`` saturated masks, the two ``(B, T)`` commands, and the
-    plan grid (at most one ``(T, 17)`` block per row)."""
+    """Bytes of the :class:`Record` of ``batch`` saved rows: six ``(R, T, N, 5)`` and one ``(R, T, F, 10)``
+    float64 arrays, the ``(R, T, F)`` received and ``(R, T, N)`` saturated masks, the two ``(R, T)`` commands,
+    and the plan grid (at most one ``(T, 17)`` block per row)."""
     F = vehicles - 1
     return batch * steps * (6 * vehicles * 5 * 8 + F * 10 * 8 + F + vehicles + 2 * 8 + 17 * 8)
 
@@ -69,23 +82,69 @@ def rollout(
     inputs: RolloutInputs,
     progress: Callable[[int], None] | None = None,
     row_names: Sequence[str] | None = None,
+    *,
+    backend: str = "numpy",
+    save_rows: np.ndarray | None = None,
+    stream: StreamSpec | None = None,
 ) -> Record:
-    """Simulate the formation for ``params.n_steps`` control periods (t = k dt, k = 0 .. T-1)."""
-    B, N, T, dt = params.batch, params.n_vehicles, params.n_steps, params.dt
+    """Simulate the formation for ``params.n_steps`` control periods (t = k dt, k = 0 .. T-1).
+
+    ``backend``: "numpy" (the readable reference, this function's loop) or "numba" (the compiled loop of
+    :mod:`uuvgrukf.sim.kernels_nb`, equal to it within rounding). ``save_rows``: the rows whose per-step record is
+    kept (None: all). ``stream``: accumulate the evaluate metrics in the loop (``Record.metrics``)."""
+    B, N, T = params.batch, params.n_vehicles, params.n_steps
     F = N - 1
     assert eta0.shape == (B, N, 5) and eta_dot0.shape == (B, N, 5), (eta0.shape, (B, N, 5))
     assert inputs.broadcast.shape == (T,) and inputs.received.shape == (B, T, F)
+    if backend not in BACKENDS:
+        raise ValueError(f"sim.backend must be one of {BACKENDS}, got {backend!r}")
+    rows = np.arange(B) if save_rows is None else np.asarray(save_rows, dtype=np.int64)
+    acc = None if stream is None else new_accumulators(B, F, N)
+    if backend == "numba":
+        from uuvgrukf.sim import fast
+
+        prep = fast.Prepared(params, estimator, eta0, eta_dot0, inputs, rows, stream, acc)
+        compile_s = prep.run(progress)
+        failure = fast.first_failure(prep.state.bad, N)
+        if failure is not None:
+            b, k, what = failure
+            raise NonFiniteStateError(f"non-finite state in {fast.rows_named(row_names, b)}, {what}, at "
+                                      f"t = {k * params.dt:.2f} s (unstable gains or inputs?)")
+        r = prep.rec
+        rec = {"eta": r.eta, "eta_dot": r.eta_dot, "eta_d": r.eta_d, "eta_dot_d": r.eta_dot_d, "u_lin": r.u_lin,
+               "tau": r.tau, "saturated": r.saturated, "hat": r.hat}
+        extras = {n: r.extra[..., i] for i, n in enumerate(prep.extra_names)}
+    else:
+        rec, extras = _loop(params, estimator, eta0, eta_dot0, inputs, progress, row_names, rows, stream, acc)
+        compile_s = 0.0
+    plan_rows = params.plan_rows[rows]
+    return Record(
+        t=np.arange(T) * params.dt, broadcast=inputs.broadcast.copy(), received=inputs.received[rows],
+        yaw_cmd=params.plan.yaw_cmd[plan_rows], dive_cmd=params.plan.dive_cmd[plan_rows], extras=extras,
+        rows=None if save_rows is None else rows, backend=backend, compile_s=compile_s,
+        metrics=None if acc is None else finalise(acc, T, params.dt, int(after_mask(T, params.dt, stream.t0_s).sum())),
+        **rec,
+    )
+
+
+def _loop(params, estimator, eta0, eta_dot0, inputs, progress, row_names, rows, stream, acc):
+    """The numpy reference loop; returns the saved rows' per-step arrays and extras."""
+    B, N, T, dt = params.batch, params.n_vehicles, params.n_steps, params.dt
+    F = N - 1
+    R = rows.size
+    every = R == B and np.array_equal(rows, np.arange(B))
+    sel = slice(None) if every else rows
     broadcast_index = np.cumsum(inputs.broadcast) - 1  # packet number m at broadcast steps
 
-    rec = {name: np.empty((B, T, N, 5)) for name in ("eta", "eta_dot", "eta_d", "eta_dot_d", "u_lin", "tau")}
-    rec["saturated"] = np.empty((B, T, N), dtype=bool)
-    hat = np.empty((B, T, F, 10))
+    rec = {name: np.empty((R, T, N, 5)) for name in ("eta", "eta_dot", "eta_d", "eta_dot_d", "u_lin", "tau")}
+    rec["saturated"] = np.empty((R, T, N), dtype=bool)
+    hat = np.empty((R, T, F, 10))
     eta, eta_dot = eta0.copy(), eta_dot0.copy()
     W_hat = np.full((B, N, 5, params.controller.centres.shape[0]), params.controller.w0)
     leader0 = np.concatenate([eta[:, 0], eta_dot[:, 0]], -1)
     est_state = estimator.init(leader0, F)
     extra_names = tuple(getattr(estimator, "extra_names", ()))
-    extra = np.full((B, T, F, len(extra_names)), np.nan) if extra_names else None
+    extra = np.full((R, T, F, len(extra_names)), np.nan) if extra_names else None
     no_packet = np.zeros((B, F, 10))
     silent = np.zeros((B, F), dtype=bool)
     offsets = params.offsets
@@ -95,11 +154,14 @@ def rollout(
     # the rate limit's previous thrust at t = 0: the trim that holds the initial state (u_lin = 0)
     tau = np.zeros((B, N, 5)) if hydro is None else linearising_tau(hydro.nominal, eta, eta_dot, np.zeros((B, N, 5)))
     report_every = max(1, T // 100)
-    plan, rows = (params.plan.eta, params.plan.eta_dot, params.plan.eta_ddot), params.plan_rows
+    plan, plan_rows = (params.plan.eta, params.plan.eta_dot, params.plan.eta_ddot), params.plan_rows
+    if stream is not None:
+        after = after_mask(T, dt, stream.t0_s)
+        phase = stream.phase[stream.plan_rows]  # (B, T)
 
     for k in range(T):
         t = k * dt
-        plan_eta, plan_dot, plan_ddot = (a[rows, k] for a in plan)
+        plan_eta, plan_dot, plan_ddot = (a[plan_rows, k] for a in plan)
         leader = np.concatenate([eta[:, 0], eta_dot[:, 0]], -1)
         is_bc = bool(inputs.broadcast[k])
         if is_bc:
@@ -111,39 +173,48 @@ def rollout(
             step_in = StepInputs(k, leader, False, silent, no_packet)
         est_state, X_hat = estimator.step(est_state, step_in)
         if extra is not None:
-            extra[:, k] = estimator.extras(est_state)
+            extra[:, k] = estimator.extras(est_state)[sel]
 
         # desired states for control: the leader's plan, followers from their estimate (Eq. 30-31, A7)
         des_eta = np.empty((B, N, 5))
         des_dot = np.empty((B, N, 5))
         des_ddot = np.empty((B, N, 5))
         des_eta[:, 0], des_dot[:, 0], des_ddot[:, 0] = plan_eta, plan_dot, plan_ddot
+        true_eta = np.empty((B, N, 5))
+        true_dot = np.empty((B, N, 5))
         if F:  # one call: [estimate used for control, true leader for the record]
             both = np.stack([X_hat, np.broadcast_to(leader[:, None], X_hat.shape)], 1)  # (B, 2, F, 10)
             d_eta, d_dot, d_ddot = follower_desired(both, offsets, plan_ddot[:, None, None])
             des_eta[:, 1:], des_dot[:, 1:], des_ddot[:, 1:] = d_eta[:, 0], d_dot[:, 0], d_ddot[:, 0]
-            rec["eta_d"][:, k, 1:], rec["eta_dot_d"][:, k, 1:] = d_eta[:, 1], d_dot[:, 1]
-        rec["eta_d"][:, k, 0], rec["eta_dot_d"][:, k, 0] = plan_eta, plan_dot
+            true_eta[:, 1:], true_dot[:, 1:] = d_eta[:, 1], d_dot[:, 1]
+        true_eta[:, 0], true_dot[:, 0] = plan_eta, plan_dot
 
         if params.compensate_current and current is not None:
             d_known = disturbance(current, eta, t)
         u_lin, W_hat = control_step(params.controller, W_hat, eta, eta_dot, des_eta, des_dot, des_ddot, d_known)
 
-        rec["eta"][:, k], rec["eta_dot"][:, k], rec["u_lin"][:, k] = eta, eta_dot, u_lin
-        hat[:, k] = X_hat
+        rec["eta"][:, k], rec["eta_dot"][:, k], rec["u_lin"][:, k] = eta[sel], eta_dot[sel], u_lin[sel]
+        rec["eta_d"][:, k], rec["eta_dot_d"][:, k] = true_eta[sel], true_dot[sel]
+        hat[:, k] = X_hat[sel]
         if not (np.isfinite(u_lin).all() and np.isfinite(X_hat).all()):
             _raise_non_finite(u_lin, X_hat, t, row_names)
-        eta, eta_dot, tau, rec["saturated"][:, k] = advance(params.plant, eta, eta_dot, u_lin, tau, t, dt,
-                                                             step=k + 1 < T)
-        rec["tau"][:, k] = tau
+        if acc is not None:
+            e = follower_errors(eta[:, 1:], eta_dot[:, 1:], true_eta[:, 1:], true_dot[:, 1:])
+            diff = X_hat[..., :3] - leader[:, None, :3]
+            d = np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1] + diff[..., 2] * diff[..., 2])
+        eta_k = eta
+        eta, eta_dot, tau, saturated = advance(params.plant, eta, eta_dot, u_lin, tau, t, dt, step=k + 1 < T)
+        rec["saturated"][:, k] = saturated[sel]
+        rec["tau"][:, k] = tau[sel]
+        if acc is not None:
+            received_k = inputs.received[:, k] if is_bc else silent
+            update_accumulators(acc, k, dt, after, stream.band, e, d, eta_k[..., :3], saturated, received_k,
+                                phase[:, k])
         if progress is not None and (k % report_every == 0 or k == T - 1):
             progress(k + 1)
 
-    return Record(
-        t=np.arange(T) * dt, hat=hat, broadcast=inputs.broadcast.copy(), received=inputs.received.copy(),
-        yaw_cmd=params.plan.yaw_cmd[rows], dive_cmd=params.plan.dive_cmd[rows],
-        extras={} if extra is None else {n: extra[..., i] for i, n in enumerate(extra_names)}, **rec
-    )
+    extras = {} if extra is None else {n: extra[..., i] for i, n in enumerate(extra_names)}
+    return {"hat": hat, **rec}, extras
 
 
 def _raise_non_finite(u_lin: np.ndarray, X_hat: np.ndarray, t: float, row_names: Sequence[str] | None) -> None:

@@ -28,14 +28,15 @@ from uuvgrukf.analysis.stats import (
     paired_summary,
     summarise,
 )
-from uuvgrukf.config import GRU_ESTIMATORS, ChannelKind, Config, LeaderMode, to_dict
+from uuvgrukf.analysis.stream import StreamSpec
+from uuvgrukf.config import GRU_ESTIMATORS, ChannelKind, Config, LeaderMode, SimBackend, to_dict
 from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.registry import build_estimator
 from uuvgrukf.kernels import channel
 from uuvgrukf.predictor.card import card_path
 from uuvgrukf.predictor.coverage import out_of_distribution
 from uuvgrukf.progress import progress
-from uuvgrukf.runtime import RunInfo, available_memory_bytes
+from uuvgrukf.runtime import RunInfo, available_memory_bytes, peak_rss_mb
 from uuvgrukf.schema import OUTPUTS, RUN_KIND, RUN_SCHEMA_VERSION, TAU_COLUMNS, TIMESERIES_COLUMNS
 from uuvgrukf.sim.params import build_params, drawn_episodes, initial_state, nominal_episodes
 from uuvgrukf.sim.rollout import Record, RolloutInputs, record_bytes, rollout
@@ -71,18 +72,20 @@ def draw_channel(cfg: Config, n_episodes: int, n_followers: int) -> tuple[np.nda
 
 
 def memory_needed(cfg: Config) -> int:
-    """Bytes evaluate allocates at its peak: the largest chunk's record, the metric temporaries over it
-    (errors of every vehicle, follower copies, the pairwise distances of min_separation) and the saved time
-    series (every time-series column plus the imm's mode probabilities, 8 bytes each, held as a DataFrame and
-    once more while Parquet encodes it)."""
-    ev, s = cfg.evaluate, cfg.scenario
+    """Bytes evaluate allocates at its peak: the inputs of the largest chunk (loss masks, noise, plan grid), the
+    record of the saved episodes only (every other row's metrics stream, DESIGN §9 / issue 13) and the saved time
+    series (every time-series column plus the imm's mode probabilities, 8 bytes each, held as a DataFrame and once
+    more while Parquet encodes it)."""
+    ev, s, ch = cfg.evaluate, cfg.scenario, cfg.channel
     S, T = len(ev.estimators), s.n_steps
     N = cfg.formation.n_followers + 1
-    rows = S * min(ev.chunk_episodes or ev.episodes, ev.episodes)
-    metric_temps = rows * T * 8 * (N * 20 + (N - 1) * 30 + N * N * 4)
+    chunk = min(ev.chunk_episodes or ev.episodes, ev.episodes)
+    rows, saved_rows = S * chunk, S * min(ev.save_timeseries, chunk)
+    packets = T // max(1, round(ch.broadcast_period_s / s.dt)) + 1
+    inputs = rows * T * (N - 1) + (rows * packets * 10 * 8 if ch.noise is not None else 0) + chunk * T * 17 * 8
     columns = len(TIMESERIES_COLUMNS) + len(cfg.kalman.imm_models)
     saved = S * min(ev.save_timeseries, ev.episodes) * N * T * columns * 8 * 2
-    return record_bytes(rows, T, N) + metric_temps + saved
+    return record_bytes(saved_rows, T, N) + inputs + saved
 
 
 def check_memory(cfg: Config, available: int | None) -> None:
@@ -152,13 +155,41 @@ def training_coverage(cfg: Config, predictor) -> list[str]:
     return lines
 
 
+def stream_spec(cfg: Config, params, names: list[str], n: int) -> StreamSpec:
+    """The streaming metrics' settings: the settling bands per row (ideal rows: the ideal bands), t0 and the
+    manoeuvring phase of every plan row (DESIGN §9)."""
+    m = cfg.metrics
+    band_ideal = M.bands(m.band_position, m.band_angle, m.band_speed, m.band_rate)
+    band_loss = M.bands(m.band_position_loss, m.band_angle, m.band_speed, m.band_rate)
+    band = np.array([band_ideal if names[b // n] == "ideal" else band_loss for b in range(len(names) * n)])
+    period = round(cfg.channel.broadcast_period_s / cfg.scenario.dt)
+    phase = estimate.manoeuvring(estimate.changes(params.plan.yaw_cmd, params.plan.dive_cmd), period)
+    return StreamSpec(t0_s=m.t0_s, band=band.reshape(-1, 10), phase=phase, plan_rows=params.plan_rows)
+
+
+def backend_for(cfg: Config, estimator) -> str:
+    """``sim.backend``, or numpy where the compiled loop cannot run the configuration (said once in the log)."""
+    if cfg.sim.backend is SimBackend.numpy:
+        return "numpy"
+    from uuvgrukf.sim.fast import supports
+
+    why = supports(estimator)
+    if why is not None:
+        log.info("evaluate: the numpy loop runs this configuration: %s", why)
+        return "numpy"
+    return "numba"
+
+
 def simulate(
-    cfg: Config, show_progress: bool = True, predictor=None, episodes: range | None = None
+    cfg: Config, show_progress: bool = True, predictor=None, episodes: range | None = None,
+    save_episodes: int | None = None,
 ) -> tuple[Record, list[str], int]:
     """One batched rollout of every estimator on ``episodes`` (default: all): (record, estimator names, count).
 
-    The loss masks and noise are drawn for all ``evaluate.episodes`` and then sliced, so a chunk of episodes
-    sees exactly what it would see in one big batch.
+    The metrics stream in the loop (``rec.metrics``, with ``realised_loss_rate`` from the masks); the per-step
+    record is kept for the first ``save_episodes`` episodes of every estimator (None: all). The loss masks and
+    noise are drawn for all ``evaluate.episodes`` and then sliced, so a chunk of episodes sees exactly what it
+    would see in one big batch.
     """
     names, E = list(cfg.evaluate.estimators), cfg.evaluate.episodes
     episodes = range(E) if episodes is None else episodes
@@ -178,35 +209,29 @@ def simulate(
     )
     estimator = build_estimator(cfg, names, n, predictor)
     row_names = [f"episode {episodes[b % n]} (estimator {names[b // n]})" for b in range(S * n)]
-    log.info("evaluate: episodes %d-%d of %d x %d estimators (%s), %d steps", episodes.start, episodes.stop - 1,
-             E, S, ", ".join(names), params.n_steps)
+    save_rows = None
+    if save_episodes is not None:
+        keep = max(0, min(save_episodes, n))
+        save_rows = np.array([s * n + e for s in range(S) for e in range(keep)], dtype=np.int64)
+    backend = backend_for(cfg, estimator)
+    log.info("evaluate: episodes %d-%d of %d x %d estimators (%s), %d steps, %s loop", episodes.start,
+             episodes.stop - 1, E, S, ", ".join(names), params.n_steps, backend)
     with progress("evaluate", params.n_steps, enabled=show_progress) as update:
-        rec = rollout(params, estimator, eta0, eta_dot0, inputs, progress=update, row_names=row_names)
+        rec = rollout(params, estimator, eta0, eta_dot0, inputs, progress=update, row_names=row_names,
+                      backend=backend, save_rows=save_rows, stream=stream_spec(cfg, params, names, n))
+    rec.metrics["realised_loss_rate"] = channel.realised_loss_rate(inputs.broadcast, inputs.received)
     return rec, names, n
 
 
 def metrics_table(cfg: Config, rec: Record, names: list[str], E: int, first: int = 0) -> pd.DataFrame:
     """One row per episode x estimator x follower x quantity (DESIGN §9); episodes numbered from ``first``.
 
-    The per-follower metrics (separation, loss rate, the leader-estimate and phase metrics of
+    The values are the streaming metrics of the rollout (``rec.metrics``, :mod:`uuvgrukf.analysis.stream`); the
+    per-follower metrics (separation, loss rate, the leader-estimate and phase metrics of
     :mod:`uuvgrukf.analysis.estimate`) repeat over the follower's ten quantity rows."""
-    m = cfg.metrics
-    e = M.errors(rec.eta, rec.eta_dot, rec.eta_d, rec.eta_dot_d)[:, :, 1:]  # followers, (B, T, F, 10)
-    e = np.moveaxis(e, 1, 2)  # (B, F, T, 10)
-    is_ideal = np.array([names[b // E] == "ideal" for b in range(len(names) * E)])
-    band_ideal = M.bands(m.band_position, m.band_angle, m.band_speed, m.band_rate)
-    band_loss = M.bands(m.band_position_loss, m.band_angle, m.band_speed, m.band_rate)
-    values = {k: np.empty(e.shape[:2] + (10,)) for k in M.METRICS}
-    for rows, band in ((is_ideal, band_ideal), (~is_ideal, band_loss)):
-        if rows.any():
-            for k, v in M.follower_metrics(e[rows], rec.t, band, m.t0_s).items():
-                values[k][rows] = v
-    sep = M.min_separation(rec.eta[..., :3])[:, 1:]  # (B, F)
-    loss = channel.realised_loss_rate(rec.broadcast, rec.received)  # (B, F)
-    period = round(cfg.channel.broadcast_period_s / cfg.scenario.dt)
-    phase = estimate.manoeuvring(estimate.changes(rec.yaw_cmd, rec.dive_cmd), period)[:, None]  # (B, 1, T)
-    d = estimate.distance(np.moveaxis(rec.hat[..., :3], 1, 2), np.moveaxis(rec.eta[:, :, :1, :3], 1, 2))
-    per_follower = estimate.estimate_metrics(rec.t, m.t0_s, e[..., :3], d, np.moveaxis(rec.received, 1, 2), phase)
+    m = rec.metrics
+    values = {k: m[k] for k in M.METRICS}
+    sep = m["min_separation_m"][:, 1:]  # (B, F)
     B, F = sep.shape
     b_idx, f_idx, q_idx = np.meshgrid(np.arange(B), np.arange(F), np.arange(10), indexing="ij")
     cols = {
@@ -217,8 +242,9 @@ def metrics_table(cfg: Config, rec: Record, names: list[str], E: int, first: int
     }
     cols |= {k: v.ravel() for k, v in values.items()}
     cols["min_separation_m"] = np.repeat(sep.ravel(), 10)
-    cols["realised_loss_rate"] = np.repeat(loss.ravel(), 10)
-    cols["saturated_fraction"] = np.repeat(M.saturated_fraction(rec.saturated)[:, 1:].ravel(), 10)
+    cols["realised_loss_rate"] = np.repeat(m["realised_loss_rate"].ravel(), 10)
+    cols["saturated_fraction"] = np.repeat(m["saturated_fraction"][:, 1:].ravel(), 10)
+    per_follower = {k: m[k] for k in estimate.ESTIMATE_METRICS + estimate.AGE_METRICS}
     cols |= {k: np.repeat(v.ravel(), 10) for k, v in per_follower.items()}  # per follower, as the separation
     return pd.DataFrame(cols)
 
@@ -227,9 +253,13 @@ def timeseries_table(rec: Record, names: list[str], E: int, n_save: int, first: 
     """Long format, one row per (episode, estimator, vehicle, step) for the first ``n_save`` episodes of the
     record (numbered from ``first``)."""
     n_save = min(n_save, E)
-    rows = np.array([s * E + e for s in range(len(names)) for e in range(n_save)], dtype=int)
-    if rows.size == 0:
+    batch_rows = np.array([s * E + e for s in range(len(names)) for e in range(n_save)], dtype=int)
+    if batch_rows.size == 0:
         return pd.DataFrame({c: [] for c in ("episode", "estimator", "vehicle", "t")})
+    # positions of those rows in the record (which holds the saved rows only, in ``rec.rows`` order)
+    rows = batch_rows if rec.rows is None else np.searchsorted(rec.rows, batch_rows)
+    if rec.rows is not None and not np.array_equal(rec.rows[rows], batch_rows):
+        raise ValueError("the record does not hold the episodes whose time series is asked for")
     _, T, N, _ = rec.eta.shape
     state = np.concatenate([rec.eta[rows], rec.eta_dot[rows]], -1)  # (R, T, N, 10)
     desired = np.concatenate([rec.eta_d[rows], rec.eta_dot_d[rows]], -1)
@@ -240,8 +270,8 @@ def timeseries_table(rec: Record, names: list[str], E: int, n_save: int, first: 
     order = (0, 2, 1)  # (R, T, N) -> (R, N, T): rows grouped by episode, estimator, vehicle, then time
     R = rows.size
     cols = {
-        "episode": np.repeat((first + rows % E).astype(np.int32), N * T),
-        "estimator": pd.Categorical(np.repeat(np.asarray(names)[rows // E], N * T), categories=names),
+        "episode": np.repeat((first + batch_rows % E).astype(np.int32), N * T),
+        "estimator": pd.Categorical(np.repeat(np.asarray(names)[batch_rows // E], N * T), categories=names),
         "vehicle": np.tile(np.repeat(np.arange(N, dtype=np.int16), T), R),
         "t": np.tile(rec.t, R * N),
     }
@@ -285,11 +315,18 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
     ood = training_coverage(cfg, predictor)
     chunk = ev.chunk_episodes or ev.episodes
     tables, series, leader_saturated = [], [], []
+    rollout_s = compile_s = 0.0
+    backend = None
     for first in range(0, ev.episodes, chunk):
         episodes = range(first, min(first + chunk, ev.episodes))
-        rec, names, n = simulate(cfg, show_progress=ev.progress, predictor=predictor, episodes=episodes)
+        t_roll = time.perf_counter()
+        rec, names, n = simulate(cfg, show_progress=ev.progress, predictor=predictor, episodes=episodes,
+                                 save_episodes=max(0, ev.save_timeseries - first))
+        rollout_s += time.perf_counter() - t_roll - rec.compile_s
+        compile_s += rec.compile_s
+        backend = rec.backend
         tables.append(metrics_table(cfg, rec, names, n, first))
-        leader_saturated.append(M.saturated_fraction(rec.saturated[:n, :, :1])[:, 0])  # the same in every row
+        leader_saturated.append(rec.metrics["saturated_fraction"][:n, 0])  # the same in every row
         if first == 0 or first < ev.save_timeseries:
             series.append(timeseries_table(rec, names, n, ev.save_timeseries - first, first))
         del rec
@@ -305,6 +342,8 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
         "scenario": {"kind": cfg.scenario.kind.value, "leader": ev.leader.value},
         "channel": to_dict(cfg.channel), "transition": cfg.kalman.transition.value,
         "features": cfg.predictor.features.value, "threads": info.threads, "wall_s": None,
+        "backend": backend, "timing": {"rollout_s": rollout_s, "compile_s": compile_s, "wall_s": None},
+        "peak_rss_mb": None,
         "overrides": list(info.overrides), "sweep": info.sweep,
         **gru_calibration(cfg, predictor),
         "model_card": None if predictor is None else str(card_path(cfg.paths.model)),
@@ -314,15 +353,21 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
         "estimate_by_age": estimate_by_age(table, names),
         "leader": {"saturated_fraction": episode_stats(np.concatenate(leader_saturated)).to_dict()},
     }
-    summary["wall_s"] = time.perf_counter() - start
+    summary["wall_s"] = summary["timing"]["wall_s"] = time.perf_counter() - start
     out = Path(out_dir)
     _write_outputs(out, {
         "timeseries.parquet": lambda p: timeseries.to_parquet(p, index=False),
         "metrics.parquet": lambda p: table.to_parquet(p, index=False),
         "config.yaml": lambda p: p.write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False)),
-        "summary.json": lambda p: p.write_text(_json(summary)),
+        "summary.json": lambda p: p.write_text(_json(_with_peak(summary))),
     })
     log.info("evaluate: wrote %s in %.1f s", out, summary["wall_s"])
+    return summary
+
+
+def _with_peak(summary: dict) -> dict:
+    """``summary`` with the peak resident memory so far (measured after the other outputs are written)."""
+    summary["peak_rss_mb"] = peak_rss_mb()
     return summary
 
 

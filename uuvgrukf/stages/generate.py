@@ -105,7 +105,7 @@ def run_generate(cfg: Config) -> dict:
     inputs = RolloutInputs(broadcast=np.zeros(T, bool), received=np.zeros((B, T, 0), bool))
     log.info("generate: %d leader episodes x %d steps (dt = %g s)", B, T, params.dt)
     with progress("generate", T) as update:
-        rec = rollout(params, Ideal(), eta0, eta_dot0, inputs, progress=update,
+        rec = rollout(params, Ideal(), eta0, eta_dot0, inputs, progress=update, backend=cfg.sim.backend.value,
                       row_names=[f"episode {b}" for b in range(B)])
 
     families = list(episodes.families or ["paper"] * B)

@@ -1,0 +1,303 @@
+"""The numba backend equals the numpy reference (issue 13): every estimator, scenario kind, channel kind, plant,
+switching function, with positioning noise; metrics and time series within 1e-12 relative (1e-9 absolute where
+a value crosses zero). A difference names the first quantity, row and step that differ.
+
+Short durations keep the suite fast; every configuration below shares one compiled specialisation of the kernel
+(compiled once per machine, then loaded from numba's cache).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from tests.conftest import short_config
+from uuvgrukf.config import (
+    ChannelConfig,
+    Config,
+    ChannelKind,
+    EvaluateConfig,
+    LeaderMode,
+    ScenarioKind,
+    SimBackend,
+    Switching,
+)
+from uuvgrukf.config.groups import PlantConfig, PlantKind, ThrustHold
+from uuvgrukf.config.checks import validate
+from uuvgrukf.stages import evaluate
+
+pytest.importorskip("numba")
+
+RTOL, ATOL = 1e-12, 1e-9
+RECORDED = ("eta", "eta_dot", "eta_d", "eta_dot_d", "u_lin", "hat", "tau", "saturated", "received")
+NO_GRU = ["ideal", "hold", "kf", "imm"]
+
+
+def first_difference(name: str, a: np.ndarray, b: np.ndarray) -> str | None:
+    """None if ``a`` and ``b`` agree within RTOL / ATOL (NaN where both are NaN), else where they first differ:
+    the quantity, then the index in row-major order (row, step, ...)."""
+    a, b = np.asarray(a), np.asarray(b)
+    if a.shape != b.shape:
+        return f"{name}: shapes {a.shape} and {b.shape}"
+    if a.dtype == bool or b.dtype == bool:
+        bad = a != b
+    else:
+        both_nan = np.isnan(a) & np.isnan(b)
+        bad = ~both_nan & ~(np.abs(a - b) <= np.maximum(ATOL, RTOL * np.abs(b)))
+        bad |= np.isnan(a) != np.isnan(b)
+    if not bad.any():
+        return None
+    idx = tuple(int(i) for i in np.argwhere(bad)[0])
+    return f"{name} first differs at index {idx} (row, step, ...): numba {a[idx]!r} vs numpy {b[idx]!r}"
+
+
+def both(cfg, predictor=None):
+    runs = {}
+    for backend in (SimBackend.numba, SimBackend.numpy):
+        c = replace(cfg, sim=replace(cfg.sim, backend=backend))
+        runs[backend.value] = evaluate.simulate(c, show_progress=False, predictor=predictor)[0]
+    return runs["numba"], runs["numpy"]
+
+
+def assert_equal_runs(cfg, predictor=None) -> None:
+    fast, ref = both(cfg, predictor)
+    assert fast.backend == "numba" and ref.backend == "numpy"
+    problems = [first_difference(n, getattr(fast, n), getattr(ref, n)) for n in RECORDED]
+    problems += [first_difference(f"extras[{n}]", fast.extras[n], ref.extras[n]) for n in ref.extras]
+    assert set(fast.extras) == set(ref.extras)
+    problems += [first_difference(f"metrics[{n}]", fast.metrics[n], v) for n, v in ref.metrics.items()]
+    problems = [p for p in problems if p]
+    assert not problems, "\n".join(problems)
+
+
+def config(duration: float = 40.0, names=NO_GRU, episodes: int = 2, check: bool = True, **groups):
+    cfg = short_config(duration, evaluate=replace(EvaluateConfig(), episodes=episodes, estimators=list(names),
+                                                  progress=False), **groups)
+    if check:
+        validate(cfg)
+    return cfg
+
+
+NOISE = [0.5, 0.01, 0.05, 0.005]
+
+
+@pytest.mark.parametrize("channel", [
+    ChannelConfig(loss_rate=0.3),
+    ChannelConfig(loss_rate=0.3, noise=NOISE),
+    ChannelConfig(kind=ChannelKind.gilbert_elliott, loss_rate=0.5, mean_burst=4.0),
+    ChannelConfig(loss_rate=1.0),
+], ids=["bernoulli", "noise", "bursts", "total-loss"])
+def test_estimators_and_channels(channel):
+    assert_equal_runs(config(channel=channel))
+
+
+@pytest.mark.parametrize("kind", [ScenarioKind.lawnmower, ScenarioKind.waypoints, ScenarioKind.yoyo,
+                                  ScenarioKind.random])
+def test_scenario_kinds_with_drawn_leaders(kind):
+    cfg = config(60.0, channel=ChannelConfig(loss_rate=0.3, noise=NOISE))
+    cfg = replace(cfg, scenario=replace(cfg.scenario, kind=kind),
+                  evaluate=replace(cfg.evaluate, leader=LeaderMode.drawn))
+    validate(cfg)
+    assert_equal_runs(cfg)
+
+
+HYDRO = PlantConfig(kind=PlantKind.hydro, mismatch=0.2, tau_max=[41.0, 10.0, 10.0, 5.0, 2.0], damping=0.0,
+                    amplitude=0.0)
+
+
+# The rate limits bind in about 10 % of the periods. Much tighter ones (saturated every period) make the loop
+# chaotic at rounding level: the numpy reference itself, started 1e-15 apart, ends 1e-3 m apart after 40 s, so no
+# two implementations can agree there to 1e-12 (test_rate_limit_chaos_is_the_models below shows it).
+RATE_LIMITED = replace(HYDRO, tau_rate_max=[100.0, 40.0, 40.0, 10.0, 5.0], substeps=2)
+
+
+@pytest.mark.parametrize("plant", [
+    HYDRO,
+    RATE_LIMITED,
+    replace(HYDRO, hold=ThrustHold.u_lin, damping=0.1, amplitude=0.05, munk=True),
+    PlantConfig(substeps=3),
+], ids=["hydro", "hydro-rate-limited", "hydro-ulin-lumped-munk", "fl-substeps"])
+def test_plants(plant):
+    cfg = config(40.0, names=["ideal", "kf"], channel=ChannelConfig(loss_rate=0.3))
+    assert_equal_runs(replace(cfg, plant=plant))
+
+
+def test_rate_limit_chaos_is_the_models():
+    """Why the tight limits are left out above: the numpy reference alone amplifies a 1e-15 change of the initial
+    state to over 1e-6 m when the rate limit binds in every period, and keeps it at rounding level with the
+    limits used above."""
+    from uuvgrukf.sim import params as sim_params
+
+    cfg = config(40.0, names=["ideal"], episodes=1, sim=replace(Config().sim, backend=SimBackend.numpy))
+    spread = {}
+    for label, plant in (("tight", replace(HYDRO, tau_max=[20.0, 5.0, 5.0, 2.0, 0.5],
+                                           tau_rate_max=[10.0, 5.0, 5.0, 2.0, 1.0], substeps=2)),
+                         ("used", RATE_LIMITED)):
+        c = replace(cfg, plant=plant)
+        a = evaluate.simulate(c, show_progress=False)[0]
+        original = sim_params.initial_state
+        try:
+            evaluate.initial_state = lambda cfg_, p: tuple(x * (1 + 1e-15) for x in original(cfg_, p))
+            b = evaluate.simulate(c, show_progress=False)[0]
+        finally:
+            evaluate.initial_state = original
+        spread[label] = float(np.abs(a.eta - b.eta).max())
+    assert spread["tight"] > 1e-6 and spread["used"] < 1e-11, spread
+
+
+@pytest.mark.parametrize("change", [
+    {"switching": Switching.tanh}, {"switching": Switching.sign}, {"rbf": False}, {"compensate_current": True},
+    {"sigma": 0.01},
+], ids=["tanh", "sign", "no-rbf", "compensate", "sigma"])
+def test_controllers(change):
+    cfg = config(30.0, names=["ideal", "hold"])
+    assert_equal_runs(replace(cfg, controller=replace(cfg.controller, **change)))
+
+
+def test_five_followers_left_turn_with_imm_modes():
+    cfg = config(40.0, channel=ChannelConfig(loss_rate=0.4, noise=NOISE))
+    cfg = replace(cfg, formation=replace(cfg.formation, offsets=[[-5, -5, 0], [-5, 5, 0], [-10, 0, 1],
+                                                                  [-10, -10, 0], [-10, 10, -1]]),
+                  scenario=replace(cfg.scenario, yaw_rate=-abs(cfg.scenario.yaw_rate),
+                                   followers_init=[[-6.0, -4.0, 0.0, 0.0, 0.0, 1.0], [-4.0, 6.0, 0.0, 0.0, 0.1, 1.0],
+                                                   [-12.0, 1.0, 2.0, 0.0, -0.1, 1.2],
+                                                   [-9.0, -12.0, 0.0, 0.0, 0.0, 0.8],
+                                                   [-11.0, 9.0, -1.0, 0.0, 0.2, 1.0]]),
+                  kalman=replace(cfg.kalman, imm_models=["kinematic", "cv", "kinematic"],
+                                 imm_q=[cfg.kalman.q, cfg.kalman.q_cv, [x * 10 for x in cfg.kalman.q]]))
+    validate(cfg)
+    assert_equal_runs(cfg)
+
+
+class Extrapolating:
+    """A next-state predictor: linear extrapolation of the last two samples; records every call."""
+
+    history_length = 3
+
+    def __init__(self) -> None:
+        from uuvgrukf.config import KalmanConfig
+        from uuvgrukf.state import expand_groups
+
+        self.r_gru = expand_groups(KalmanConfig().r_gru_floor)
+        self.calls: list[np.ndarray] = []
+
+    def predict(self, histories: np.ndarray) -> np.ndarray:
+        self.calls.append(histories.copy())
+        return 2.0 * histories[:, -1] - histories[:, -2]
+
+
+class Residual:
+    """A residual predictor (uuvgrukf.predictor.residual's interface): residuals growing with the horizon from the
+    window's last increment, and a variance head, so that gru, gru_kf and hybrid all correct differently."""
+
+    target = "residual"
+    sample_period_s = 4.0
+    history_length = 6
+    horizons_s = [4.0, 8.0, 12.0, 16.0]
+
+    def __init__(self) -> None:
+        self.R = np.full((4, 10), 1e-2)
+        self.Q = self.R
+        self.gains = self.Q / (self.Q + self.R)
+        self.calls: list[np.ndarray] = []
+
+    def predict(self, windows, flags):
+        self.calls.append(windows.copy())
+        inc = windows[:, -1] - windows[:, -2]
+        rho = 0.05 * np.arange(1, 5)[None, :, None] * inc[:, None, :] * flags[:, -1, None, None]
+        return rho, np.full(rho.shape, 2e-3)
+
+
+def gru_config(names, **predictor):
+    cfg = config(60.0, names=names, check=False, channel=ChannelConfig(loss_rate=0.4, noise=NOISE))
+    cfg = replace(cfg, kalman=replace(cfg.kalman, max_coast_s=12.0),
+                  predictor=replace(cfg.predictor, **predictor))
+    validate(cfg)
+    return cfg
+
+
+def test_next_state_gru_rows_one_predictor_call_per_broadcast():
+    cfg = gru_config(["kf", "gru", "gru_kf"])
+    fast_p, ref_p = Extrapolating(), Extrapolating()
+    fast = evaluate.simulate(replace(cfg, sim=replace(cfg.sim, backend=SimBackend.numba)), show_progress=False,
+                             predictor=fast_p)[0]
+    ref = evaluate.simulate(replace(cfg, sim=replace(cfg.sim, backend=SimBackend.numpy)), show_progress=False,
+                            predictor=ref_p)[0]
+    assert len(fast_p.calls) == len(ref_p.calls) > 0  # one call per broadcast that needs the GRU, both backends
+    for a, b in zip(fast_p.calls, ref_p.calls, strict=True):
+        assert first_difference("histories", a, b) is None
+    problems = [first_difference(n, getattr(fast, n), getattr(ref, n)) for n in RECORDED]
+    problems += [first_difference(f"metrics[{n}]", fast.metrics[n], v) for n, v in ref.metrics.items()]
+    assert not [p for p in problems if p], "\n".join(p for p in problems if p)
+
+
+def test_residual_gru_rows():
+    from uuvgrukf.config import HistoryKind, PredictorTarget
+
+    cfg = gru_config(["kf", "gru", "gru_kf", "hybrid"], target=PredictorTarget.residual,
+                     history=HistoryKind.flagged, horizons_s=[4.0, 8.0, 12.0, 16.0], window=5)
+    fast_p, ref_p = Residual(), Residual()
+    fast = evaluate.simulate(replace(cfg, sim=replace(cfg.sim, backend=SimBackend.numba)), show_progress=False,
+                             predictor=fast_p)[0]
+    ref = evaluate.simulate(replace(cfg, sim=replace(cfg.sim, backend=SimBackend.numpy)), show_progress=False,
+                            predictor=ref_p)[0]
+    assert len(fast_p.calls) == len(ref_p.calls) > 0
+    problems = [first_difference(n, getattr(fast, n), getattr(ref, n)) for n in RECORDED]
+    problems += [first_difference(f"metrics[{n}]", fast.metrics[n], v) for n, v in ref.metrics.items()]
+    assert not [p for p in problems if p], "\n".join(p for p in problems if p)
+    # the corrections act: the GRU rows differ from the kf rows
+    E = cfg.evaluate.episodes
+    assert np.abs(ref.hat[E:2 * E] - ref.hat[:E]).max() > 1e-6
+
+
+def test_generate_rollout_leader_only():
+    from uuvgrukf.estimators.base import Ideal
+    from uuvgrukf.sim.params import build_params, initial_state, nominal_episodes
+    from uuvgrukf.sim.rollout import RolloutInputs, rollout
+
+    cfg = config(50.0)
+    cfg = replace(cfg, scenario=replace(cfg.scenario, kind=ScenarioKind.lawnmower))
+    p = build_params(cfg, nominal_episodes(cfg, 3), with_followers=False)
+    eta0, eta_dot0 = initial_state(cfg, p)
+    inputs = RolloutInputs(broadcast=np.zeros(p.n_steps, bool), received=np.zeros((3, p.n_steps, 0), bool))
+    fast, ref = (rollout(p, Ideal(), eta0, eta_dot0, inputs, backend=b) for b in ("numba", "numpy"))
+    for n in ("eta", "eta_dot", "u_lin"):
+        assert first_difference(n, getattr(fast, n), getattr(ref, n)) is None
+
+
+def test_chunks_equal_one_batch_and_saved_rows_equal_full_record():
+    cfg = config(30.0, episodes=4, channel=ChannelConfig(loss_rate=0.3, noise=NOISE))
+    whole = evaluate.simulate(cfg, show_progress=False)[0]
+    part = evaluate.simulate(cfg, show_progress=False, episodes=range(1, 3), save_episodes=1)[0]
+    E, S = 4, len(NO_GRU)
+    rows = np.array([s * E + e for s in range(S) for e in (1, 2)])  # the chunk's rows in the whole batch
+    for n, v in part.metrics.items():
+        assert first_difference(n, v, whole.metrics[n][rows]) is None
+    saved = np.array([s * E + 1 for s in range(S)])  # the chunk saves its first episode of every estimator
+    assert part.eta.shape[0] == S
+    for n in ("eta", "hat", "tau", "received"):
+        assert first_difference(n, getattr(part, n), getattr(whole, n)[saved]) is None
+
+
+def test_non_finite_state_names_the_row_in_both_backends():
+    from uuvgrukf.sim.rollout import NonFiniteStateError
+
+    cfg = config(20.0, names=["ideal", "kf"])
+    cfg = replace(cfg, controller=replace(cfg.controller, gamma=1e300))
+    messages = []
+    for backend in (SimBackend.numba, SimBackend.numpy):
+        with pytest.raises(NonFiniteStateError) as info:
+            evaluate.simulate(replace(cfg, sim=replace(cfg.sim, backend=backend)), show_progress=False)
+        messages.append(str(info.value))
+    assert messages[0] == messages[1] and "episode 0 (estimator ideal)" in messages[0]
+
+
+def test_filterpy_backend_falls_back_to_numpy():
+    from uuvgrukf.config import KFBackendKind
+
+    cfg = config(10.0, names=["kf"], episodes=1)
+    cfg = replace(cfg, kalman=replace(cfg.kalman, backend=KFBackendKind.filterpy))
+    rec = evaluate.simulate(cfg, show_progress=False)[0]
+    assert rec.backend == "numpy"

@@ -1,0 +1,171 @@
+"""Streaming metrics (issue 13): every evaluate metric accumulated step by step as the rollout runs.
+
+The metrics of :mod:`uuvgrukf.analysis.metrics` and :mod:`uuvgrukf.analysis.estimate` are defined on whole
+records; here the same definitions are folded into running sums, maxima and last-seen indices, so that memory no
+longer grows with duration x episodes. The layout (:data:`FIELDS`) is shared by both backends: the numpy
+rollout calls :func:`update` (vectorised over rows), the numba kernel (:mod:`uuvgrukf.sim.fast`) updates the same
+arrays row by row in the same order, and :func:`finalise` turns either into metric arrays. Both accumulate over
+time sequentially, so the two backends sum in the same order; against the post-hoc functions (pairwise sums)
+they agree to rounding (tests).
+
+Per step k (t_k = k dt, "after" = t_k >= t0 - 1e-9, a suffix of the run), per follower and quantity q of
+e = actual - desired (desired from the TRUE leader):
+
+- settling: ``last_out`` = the last k with |e_q| > band_q (-1: never) -> t[last_out + 1], NaN if that is the end;
+- max |e_q| and sum e_q² over the after steps; jitter from d_k = e_k - e_{k-1} over consecutive after steps;
+- the leader-estimate distance d_k: sum d², max d after t0; d_{k-1} at every received step k >= 1 whose
+  k - 1 is after t0 (the error just before a packet); per phase (steady / manoeuvring, from the plan's
+  commands) sum and max of the position error and of d; per packet-age bin sum d² and the step count;
+- per vehicle: the closest approach to any other vehicle, the number of saturated control periods.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from uuvgrukf.analysis.estimate import AGE_BINS, AGE_RMSE, AGE_STEPS, PHASES, TOL
+from uuvgrukf.state import ANGLES
+
+AGE_EDGES = np.array([lo for _, lo, _ in AGE_BINS])
+N_AGE, N_PHASE = len(AGE_BINS), len(PHASES)
+
+# name -> (trailing shape kind, dtype, initial value); "q": (B, F, 10), "f": (B, F), "p": (B, F, phases),
+# "a": (B, F, age bins), "v": (B, N). The numba kernel takes them in this order.
+FIELDS: dict[str, tuple[str, type, float]] = {
+    "last_out": ("q", np.int64, -1), "max_after": ("q", np.float64, 0.0), "sumsq": ("q", np.float64, 0.0),
+    "jit_max": ("q", np.float64, 0.0), "jit_sumsq": ("q", np.float64, 0.0), "prev_e": ("q", np.float64, 0.0),
+    "d_sumsq": ("f", np.float64, 0.0), "d_max": ("f", np.float64, 0.0), "bp_sum": ("f", np.float64, 0.0),
+    "bp_max": ("f", np.float64, 0.0), "bp_n": ("f", np.int64, 0), "prev_d": ("f", np.float64, 0.0),
+    "last_rx": ("f", np.int64, 0),
+    "ph_pos_sumsq": ("p", np.float64, 0.0), "ph_pos_max": ("p", np.float64, 0.0),
+    "ph_est_sumsq": ("p", np.float64, 0.0), "ph_est_max": ("p", np.float64, 0.0), "ph_n": ("p", np.int64, 0),
+    "age_sumsq": ("a", np.float64, 0.0), "age_n": ("a", np.int64, 0),
+    "min_sep": ("v", np.float64, np.inf), "sat_n": ("v", np.int64, 0),
+}
+
+
+@dataclass(frozen=True)
+class StreamSpec:
+    """What the accumulators need besides the states, built once per rollout."""
+
+    t0_s: float  # metrics.t0_s
+    band: np.ndarray  # (B, 10) settling band per row (ideal rows: the ideal bands)
+    phase: np.ndarray  # (P, T) bool: manoeuvring at step k, per plan row
+    plan_rows: np.ndarray  # (B,) plan row of batch row b
+
+    def first_after(self, dt: float) -> int:
+        """The first step k with t_k >= t0 (the after window is the suffix from there)."""
+        return int(np.ceil((self.t0_s - TOL) / dt - 1e-12)) if self.t0_s > 0 else 0
+
+
+def after_mask(T: int, dt: float, t0_s: float) -> np.ndarray:
+    """``t >= t0 - 1e-9`` on the control grid, as the post-hoc metrics define it, ``(T,)``."""
+    return np.arange(T) * dt >= t0_s - TOL
+
+
+def new(B: int, F: int, N: int) -> dict[str, np.ndarray]:
+    """Fresh accumulators, every array of :data:`FIELDS` at its initial value."""
+    shapes = {"q": (B, F, 10), "f": (B, F), "p": (B, F, N_PHASE), "a": (B, F, N_AGE), "v": (B, N)}
+    return {name: np.full(shapes[kind], init, dtype=dtype) for name, (kind, dtype, init) in FIELDS.items()}
+
+
+def age_bin(age: np.ndarray) -> np.ndarray:
+    """Index of each packet age's bin (``estimate.age_bins``), ``(...) -> (...)``."""
+    return np.searchsorted(AGE_EDGES, age + TOL, side="right") - 1
+
+
+def update(acc: dict[str, np.ndarray], k: int, dt: float, after: np.ndarray, band: np.ndarray, e: np.ndarray,
+           d: np.ndarray, positions: np.ndarray, saturated: np.ndarray, received: np.ndarray,
+           phase: np.ndarray) -> None:
+    """Fold step k into ``acc`` in place (the numpy backend). ``after (T,)`` bool, ``band (B, 10)``, follower
+    errors ``e (B, F, 10)``, estimate distances ``d (B, F)``, all vehicles' positions ``(B, N, 3)``, saturated
+    ``(B, N)``, received at k ``(B, F)``, manoeuvring at k ``phase (B,)`` bool."""
+    acc["last_out"][np.abs(e) > band[:, None, :]] = k
+    rx = received
+    acc["last_rx"][rx] = k
+    if after[k]:
+        ae = np.abs(e)
+        np.maximum(acc["max_after"], ae, out=acc["max_after"])
+        acc["sumsq"] += e * e
+        if k >= 1 and after[k - 1]:
+            dd = e - acc["prev_e"]
+            np.maximum(acc["jit_max"], np.abs(dd), out=acc["jit_max"])
+            acc["jit_sumsq"] += dd * dd
+        acc["d_sumsq"] += d * d
+        np.maximum(acc["d_max"], d, out=acc["d_max"])
+        pos = np.sqrt(e[..., 0] * e[..., 0] + e[..., 1] * e[..., 1] + e[..., 2] * e[..., 2])
+        pos_abs = np.maximum(np.maximum(ae[..., 0], ae[..., 1]), ae[..., 2])
+        p = phase.astype(np.int64)[:, None]  # (B, 1): 0 steady, 1 manoeuvring
+        for name, value in (("ph_pos_sumsq", pos * pos), ("ph_est_sumsq", d * d)):
+            sel = np.take_along_axis(acc[name], p[..., None], 2)[..., 0] + value
+            np.put_along_axis(acc[name], p[..., None], sel[..., None], 2)
+        for name, value in (("ph_pos_max", pos_abs), ("ph_est_max", d)):
+            sel = np.maximum(np.take_along_axis(acc[name], p[..., None], 2)[..., 0], value)
+            np.put_along_axis(acc[name], p[..., None], sel[..., None], 2)
+        np.put_along_axis(acc["ph_n"], p[..., None], np.take_along_axis(acc["ph_n"], p[..., None], 2) + 1, 2)
+        which = age_bin(k * dt - acc["last_rx"] * dt)[..., None]  # (B, F, 1)
+        cur = np.take_along_axis(acc["age_sumsq"], which, 2)[..., 0] + d * d
+        np.put_along_axis(acc["age_sumsq"], which, cur[..., None], 2)
+        np.put_along_axis(acc["age_n"], which, np.take_along_axis(acc["age_n"], which, 2) + 1, 2)
+    if k >= 1 and after[k - 1]:
+        bp = rx
+        acc["bp_sum"][bp] += acc["prev_d"][bp]
+        acc["bp_max"][bp] = np.maximum(acc["bp_max"][bp], acc["prev_d"][bp])
+        acc["bp_n"][bp] += 1
+    acc["prev_e"][...] = e
+    acc["prev_d"][...] = d
+    N = positions.shape[1]
+    for i in range(N):
+        for j in range(i + 1, N):
+            diff = positions[:, i] - positions[:, j]
+            dist = np.sqrt(diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1] + diff[:, 2] * diff[:, 2])
+            np.minimum(acc["min_sep"][:, i], dist, out=acc["min_sep"][:, i])
+            np.minimum(acc["min_sep"][:, j], dist, out=acc["min_sep"][:, j])
+    acc["sat_n"] += saturated
+
+
+def follower_errors(eta_f: np.ndarray, eta_dot_f: np.ndarray, eta_d: np.ndarray, eta_dot_d: np.ndarray) -> np.ndarray:
+    """e = [eta - eta_d (angles wrapped); eta_dot - eta_dot_d] as the kernel computes it, ``(..., 10)``."""
+    e = np.concatenate([eta_f - eta_d, eta_dot_f - eta_dot_d], -1)
+    a = e[..., ANGLES]
+    e[..., ANGLES] = (a + np.pi) % (2.0 * np.pi) - np.pi
+    return e
+
+
+def _ratio(num: np.ndarray, n: np.ndarray) -> np.ndarray:
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, num / np.maximum(n, 1), np.nan)
+
+
+def finalise(acc: dict[str, np.ndarray], T: int, dt: float, n_after: int) -> dict[str, np.ndarray]:
+    """The metric arrays: per follower and quantity ``(B, F, 10)`` (settle_time_s, max_abs_after, rmse,
+    jitter_max, jitter_rms), per follower ``(B, F)`` (the estimate, phase and age metrics), per vehicle ``(B, N)``
+    (``min_separation_m``, ``saturated_fraction``)."""
+    lo = acc["last_out"]
+    with np.errstate(invalid="ignore"):
+        settle = np.where(lo < 0, 0.0, np.where(lo + 1 < T, (lo + 1) * dt, np.nan))
+    out = {
+        "settle_time_s": settle, "max_abs_after": acc["max_after"].copy(),
+        "rmse": np.sqrt(acc["sumsq"] / max(n_after, 1)) if n_after else np.full(lo.shape, np.nan),
+        "jitter_max": acc["jit_max"].copy() if n_after > 1 else np.full(lo.shape, np.nan),
+        "jitter_rms": np.sqrt(acc["jit_sumsq"] / (n_after - 1)) if n_after > 1 else np.full(lo.shape, np.nan),
+    }
+    has = n_after > 0
+    out["estimate_rmse_m"] = np.sqrt(acc["d_sumsq"] / n_after) if has else np.full(acc["d_sumsq"].shape, np.nan)
+    out["estimate_max_m"] = acc["d_max"].copy() if has else np.full(acc["d_max"].shape, np.nan)
+    out["estimate_before_packet_mean_m"] = _ratio(acc["bp_sum"], acc["bp_n"])
+    out["estimate_before_packet_max_m"] = np.where(acc["bp_n"] > 0, acc["bp_max"], np.nan)
+    for i, phase in enumerate(PHASES):
+        n = acc["ph_n"][..., i]
+        out[f"position_rmse_{phase}_m"] = np.sqrt(_ratio(acc["ph_pos_sumsq"][..., i], n))
+        out[f"position_max_{phase}_m"] = np.where(n > 0, acc["ph_pos_max"][..., i], np.nan)
+        out[f"estimate_rmse_{phase}_m"] = np.sqrt(_ratio(acc["ph_est_sumsq"][..., i], n))
+        out[f"estimate_max_{phase}_m"] = np.where(n > 0, acc["ph_est_max"][..., i], np.nan)
+    for i, (rmse_name, steps_name) in enumerate(zip(AGE_RMSE, AGE_STEPS, strict=True)):
+        out[rmse_name] = np.sqrt(_ratio(acc["age_sumsq"][..., i], acc["age_n"][..., i]))
+        out[steps_name] = acc["age_n"][..., i].copy()
+    out["min_separation_m"] = acc["min_sep"].copy()
+    out["saturated_fraction"] = acc["sat_n"] / T
+    return out

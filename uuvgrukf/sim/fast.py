@@ -1,0 +1,338 @@
+"""The numba backend's driver (``sim.backend=numba``, issue 13): packs params, estimators, inputs, streaming
+accumulators and the saved record into the tuples :mod:`uuvgrukf.sim.kernels_nb` reads, and runs the compiled
+loop.
+
+Estimator state is initialised by the estimators' own ``init`` (numpy) and scattered into row-indexed arrays,
+so both backends start from the same numbers. The loop runs from broadcast instant to broadcast instant when a
+GRU row exists: before each broadcast step the driver asks torch, in ONE batched call, for every row that needs a
+prediction at that step (what it needs is known before the step: the history, the loss mask, the coasting
+counter), writes the predictions where the kernel reads them, and the compiled loop goes on. Without GRU rows the
+loop runs in a few long stretches (for the progress bar).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import namedtuple
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from uuvgrukf.estimators.base import Ideal, Stacked
+from uuvgrukf.estimators.imm import IMM
+from uuvgrukf.estimators.kf_backends import BatchedKF
+from uuvgrukf.estimators.residual_family import ResidualBelief, ResidualFamily
+from uuvgrukf.estimators.strategies import Hold, KalmanFamily
+from uuvgrukf.kernels.hydro import linearising_tau
+from uuvgrukf.kernels.kalman import transition_matrix
+from uuvgrukf.sim.kernels_nb import Est
+from uuvgrukf.sim.params import SimParams
+
+Sim = namedtuple("Sim", "dt T N F first_after tol age_edges band phase plan_rows plan_eta plan_dot plan_ddot "
+                        "offsets metrics")
+Ctrl = namedtuple("Ctrl", "c1 k h beta phi sw centres width gamma sigma dt rbf compensate")
+PlantK = namedtuple("PlantK", "mode substeps damping frequency lumped has_current cur_var cur_freq hold_tau munk "
+                              "nom_rest nom_nw has_tau_max has_rate")
+PlantA = namedtuple("PlantA", "pv phase cur_base tv ts")  # pv rows: kernels_nb.SIN ... CUR_GAINS
+EstK = namedtuple("EstK", "dt coast L slot H fill_s fill_steps n_modes")
+State = namedtuple("State", "eta eta_dot W tau x P nu since count hist flags corr predicted imm_x imm_P imm_nu "
+                            "imm_mu interact bad")
+Inputs = namedtuple("Inputs", "broadcast bindex received noise gru_z gru_need")
+Acc = namedtuple("Acc", "last_out max_after sumsq jit_max jit_sumsq prev_e d_sumsq d_max bp_sum bp_max bp_n "
+                        "prev_d last_rx ph_pos_sumsq ph_pos_max ph_est_sumsq ph_est_max ph_n age_sumsq age_n "
+                        "min_sep sat_n")
+Rec = namedtuple("Rec", "save_idx eta eta_dot eta_d eta_dot_d u_lin tau saturated hat extra")
+
+SWITCH_CODES = {"sat": 0, "tanh": 1, "sign": 2}
+TRANSITION_CODES = {"kinematic": 0, "cv": 1}
+_compile_s: float | None = None  # the first call's compile (or cache load) time in this process
+
+
+class UnsupportedError(ValueError):
+    """What the numba backend cannot run (the filterpy KF backend, a foreign estimator)."""
+
+
+def _blocks(estimator) -> list[tuple[object, np.ndarray]]:
+    if isinstance(estimator, Stacked):
+        return list(estimator.blocks)
+    return [(estimator, None)]
+
+
+def supports(estimator) -> str | None:
+    """None if the numba backend can run ``estimator``, else why not."""
+    for est, _ in _blocks(estimator):
+        if isinstance(est, KalmanFamily | ResidualFamily) and not isinstance(est.backend, BatchedKF):
+            return "the filterpy KF backend runs in Python only (kalman.backend=filterpy needs sim.backend=numpy)"
+        if not isinstance(est, Ideal | Hold | KalmanFamily | ResidualFamily | IMM):
+            return f"estimator {type(est).__name__} has no compiled version"
+    return None
+
+
+def _empty(*shape, dtype=float):
+    return np.zeros(shape, dtype=dtype)
+
+
+def _c(a, dtype=float) -> np.ndarray:
+    """C-contiguous, writeable, of ``dtype``: one array type for every call, so one compiled specialisation."""
+    return np.require(np.asarray(a, dtype=dtype), dtype, ["C", "W", "A"])
+
+
+class Prepared:
+    """Everything one compiled rollout needs, built once."""
+
+    def __init__(self, params: SimParams, estimator, eta0: np.ndarray, eta_dot0: np.ndarray, inputs,
+                 save_rows: np.ndarray, stream, acc: dict | None) -> None:
+        why = supports(estimator)
+        if why is not None:
+            raise UnsupportedError(why)
+        B, N, T, dt = params.batch, params.n_vehicles, params.n_steps, params.dt
+        F = N - 1
+        self.B, self.N, self.T, self.F = B, N, T, F
+        c, pl = params.controller, params.plant
+        self.ctrl = Ctrl(float(c.c1), float(c.k), float(c.h), float(c.beta), float(c.phi), SWITCH_CODES[c.switching],
+                         _c(c.centres), float(c.width), float(c.gamma), float(c.sigma), float(c.dt),
+                         bool(c.rbf), bool(params.compensate_current))
+        hydro = pl.hydro
+        current = pl.current if hydro is None else hydro.current
+        pv = np.zeros((8, 5))
+        pv[0], pv[1] = pl.sin_amp, pl.cos_amp
+        if current is not None:
+            pv[7, :3] = current.gains
+        base = _c(current.base) if current is not None else _empty(B, 3)
+        tv, ts = _empty(B, N, 3, 5), _empty(B, N, 2)
+        if hydro is not None:
+            nom, tru = hydro.nominal, hydro.true
+            pv[2], pv[3], pv[4] = nom.mass, nom.linear, nom.quadratic
+            if hydro.tau_max is not None:
+                pv[5] = hydro.tau_max
+            if hydro.tau_rate_max is not None:
+                pv[6] = hydro.tau_rate_max
+            for j, a in enumerate((tru.mass, tru.linear, tru.quadratic)):
+                tv[:, :, j] = np.broadcast_to(a, (B, N, 5))
+            ts[..., 0], ts[..., 1] = np.broadcast_to(tru.restoring, (B, N)), np.broadcast_to(tru.net_weight, (B, N))
+        self.plant_k = PlantK(
+            0 if hydro is None else 1, int(pl.substeps), float(pl.damping), float(pl.frequency),
+            bool(pl.lumped) if hydro is not None else True, current is not None,
+            float(current.variation) if current is not None else 0.0,
+            float(current.frequency) if current is not None else 0.0,
+            bool(hydro.hold_tau) if hydro is not None else True, bool(hydro.nominal.munk) if hydro else False,
+            float(hydro.nominal.restoring) if hydro else 0.0, float(hydro.nominal.net_weight) if hydro else 0.0,
+            bool(hydro is not None and hydro.tau_max is not None),
+            bool(hydro is not None and hydro.tau_rate_max is not None))
+        self.plant_a = PlantA(pv, _c(pl.phase), base, tv, ts)
+        plan = params.plan
+        if stream is not None:
+            after = np.arange(T) * dt >= stream.t0_s - 1e-9
+            first_after = int(np.argmax(after)) if after.any() else T
+            band, phase, metrics = stream.band, stream.phase, True
+        else:
+            first_after, band, phase, metrics = T, _empty(B, 10), np.zeros((1, T), bool), False
+        from uuvgrukf.analysis.stream import AGE_EDGES, TOL
+
+        self.sim = Sim(float(dt), int(T), int(N), int(F), int(first_after), float(TOL), _c(AGE_EDGES), _c(band),
+                       _c(phase, bool), _c(params.plan_rows, np.int64), _c(plan.eta), _c(plan.eta_dot),
+                       _c(plan.eta_ddot), _c(params.offsets).reshape(-1, 3), bool(metrics))
+        self._estimators(estimator, eta0, eta_dot0, params, dt)
+        self.state = self._state(params, eta0, eta_dot0, hydro)
+        noise = inputs.noise if inputs.noise is not None else np.zeros((0, 1, 1, 10))
+        self.inputs = Inputs(_c(inputs.broadcast, bool), _c(np.cumsum(inputs.broadcast) - 1, np.int64),
+                             _c(inputs.received, bool), _c(noise),
+                             _empty(B, max(F, 1), 10), np.zeros((B, max(F, 1)), bool))
+        self.acc_dict = acc
+        from uuvgrukf.analysis.stream import new
+
+        acc = acc if acc is not None else new(1, F, N)
+        self.acc = Acc(*(acc[name] for name in Acc._fields))
+        save_idx = np.full(B, -1, np.int64)
+        save_idx[save_rows] = np.arange(save_rows.size)
+        R = save_rows.size
+        n_extra = len(self.extra_names)
+        self.rec = Rec(save_idx, *(np.empty((R, T, N, 5)) for _ in range(6)), np.zeros((R, T, N), bool),
+                       np.empty((R, T, F, 10)), np.full((R, T, F, max(n_extra, 1)), np.nan))
+        self.save_rows = save_rows
+
+    # ---------------------------------------------------------------- estimators
+    def _estimators(self, estimator, eta0, eta_dot0, params: SimParams, dt: float) -> None:
+        B = self.B
+        leader0 = np.concatenate([eta0[:, 0], eta_dot0[:, 0]], -1)
+        code = np.zeros(B, np.int64)
+        mode = np.zeros(B, np.int64)
+        trans = np.zeros(2, np.int64)
+        Q = np.zeros((2, 10, 10))
+        R_true = np.zeros((3, 10, 10))
+        R_gru = np.zeros((10, 10))
+        coast, L, slot, H, fill_s, fill_steps = -1, 1, 1, 1, dt, 1
+        imm_block, n_modes = None, 1
+        self.hooks: list[tuple[str, object, np.ndarray]] = []
+        inits: list[tuple[object, np.ndarray]] = []
+        A = transition_matrix(dt)
+        for est, rows in _blocks(estimator):
+            rows = np.arange(B) if rows is None else np.asarray(rows)
+            if isinstance(est, Ideal):
+                code[rows] = 0
+            elif isinstance(est, Hold):
+                code[rows] = 1
+                inits.append((est, rows))
+            elif isinstance(est, KalmanFamily | ResidualFamily):
+                fam = 0 if isinstance(est, KalmanFamily) else 1
+                bk = est.backend
+                if not np.array_equal(bk.A, A) or bk.substeps != 1 or abs(bk.dt - dt) > 1e-12:
+                    raise UnsupportedError("the compiled KF assumes A of MATH Eq. 43 on the control period")
+                code[rows] = 2 + fam
+                trans[fam] = TRANSITION_CODES[bk.transition]
+                Q[fam] = np.broadcast_to(bk.Q, (10, 10))
+                R_true[fam] = est.R_true
+                if est.max_coast_steps is not None:
+                    coast = int(est.max_coast_steps)
+                if fam == 0:
+                    mode[rows] = [{"kf": 0, "gru": 1, "gru_kf": 2}[m] for m in est.modes]
+                    if est.R_gru is not None:
+                        R_gru = np.asarray(est.R_gru, float)
+                    L = max(L, est.L)
+                    if est.uses_gru:
+                        self.hooks.append(("kalman", est, rows))
+                else:
+                    L, slot, H = max(L, est.L), est.slot, est.H
+                    fill_s = float(est.predictor.sample_period_s)
+                    fill_steps = max(1, round(fill_s / dt))
+                    self.hooks.append(("residual", est, rows))
+                inits.append((est, rows))
+            elif isinstance(est, IMM):
+                code[rows] = 4
+                imm_block = (est, rows)
+                n_modes = est.params.n
+                R_true[2] = est.R_true
+                if est.max_coast_steps is not None:
+                    coast = int(est.max_coast_steps)
+                inits.append((est, rows))
+        if imm_block is not None:
+            p = imm_block[0].params
+            # a mode's label is its model name, numbered where a model repeats (imm.mode_labels)
+            mode_trans = np.array([TRANSITION_CODES[label.rstrip("0123456789")] for label in p.names], np.int64)
+            if not all(np.array_equal(a, A) for a in p.A):
+                raise UnsupportedError("the compiled IMM assumes A of MATH Eq. 43 on the control period")
+            Qm, M = np.asarray(p.Q, float), np.asarray(p.M, float)
+            self.extra_names = imm_block[0].extra_names
+        else:
+            mode_trans, Qm, M = np.zeros(1, np.int64), np.zeros((1, 10, 10)), np.ones((1, 1))
+            self.extra_names = ()
+        self.est = Est(code, mode, trans, Q, R_true, R_gru, _c(mode_trans, np.int64), _c(Qm), _c(M))
+        self.est_k = EstK(float(dt), int(coast), int(L), int(slot), int(H), float(fill_s), int(fill_steps),
+                          int(n_modes))
+        self._inits = inits
+        self._leader0 = leader0
+
+    def _state(self, params: SimParams, eta0, eta_dot0, hydro) -> State:
+        B, N, F = self.B, self.N, self.F
+        Fm, L, H, n = max(F, 1), self.est_k.L, self.est_k.H, self.est_k.n_modes
+        m = params.controller.centres.shape[0]
+        tau = np.zeros((B, N, 5)) if hydro is None else linearising_tau(hydro.nominal, eta0, eta_dot0,
+                                                                           np.zeros((B, N, 5)))
+        st = State(
+            eta=eta0.astype(float).copy(), eta_dot=eta_dot0.astype(float).copy(),
+            W=np.full((B, N, 5, m), params.controller.w0), tau=np.ascontiguousarray(tau, float),
+            x=_empty(B, Fm, 10), P=_empty(B, Fm, 10, 10), nu=_empty(B, Fm, 5), since=_empty(B, Fm, dtype=np.int64),
+            count=_empty(B, Fm, dtype=np.int64), hist=_empty(B, Fm, L, 10), flags=np.zeros((B, Fm, L), bool),
+            corr=_empty(B, Fm, H, 10), predicted=np.zeros((B, Fm), bool),
+            imm_x=_empty(B, Fm, n, 10), imm_P=_empty(B, Fm, n, 10, 10), imm_nu=_empty(B, Fm, n, 5),
+            imm_mu=_empty(B, Fm, n), interact=np.zeros(B, bool), bad=np.full((B, 2), -1, np.int64),
+        )
+        if F == 0:
+            return st
+        for est, rows in self._inits:
+            b0 = est.init(self._leader0[rows], F)
+            if isinstance(est, Hold):
+                st.x[rows] = b0
+            elif isinstance(est, IMM):
+                st.imm_x[rows], st.imm_P[rows], st.imm_nu[rows] = b0.x, b0.P, b0.nu
+                st.imm_mu[rows], st.since[rows] = b0.mu, b0.since
+                st.interact[rows] = b0.interact
+            else:
+                st.x[rows], st.P[rows], st.nu[rows], st.since[rows] = b0.x, b0.P, b0.nu, b0.since
+                st.count[rows] = b0.count
+                hist = b0.history
+                st.hist[rows, :, L - hist.shape[2]:] = hist
+                if isinstance(est, ResidualFamily):
+                    st.flags[rows], st.corr[rows], st.predicted[rows] = b0.flags, b0.corrections, b0.predicted
+        return st
+
+    # ---------------------------------------------------------------- the GRU at broadcast instants
+    def before_broadcast(self, k: int) -> None:
+        """Predictions for every row that needs one at broadcast step k (one predictor call per family)."""
+        st, inp = self.state, self.inputs
+        received = inp.received[:, k]
+        for kind, est, rows in self.hooks:
+            rx = received[rows]
+            if kind == "kalman":
+                need = ~rx & (st.count[rows] >= est.L) & (est.is_gru | est.is_gru_kf)
+                if k >= 1 and est.max_coast_steps is not None:
+                    need &= ~(st.since[rows] + 1 > est.max_coast_steps)
+                need &= st.bad[rows, 0][:, None] < 0
+                z = np.zeros(need.shape + (10,))
+                if need.any():
+                    z[need] = est.predictor.predict(st.hist[rows][need][:, -est.L:])
+                inp.gru_need[rows] = need
+                inp.gru_z[rows] = z
+            else:
+                bel = ResidualBelief(x=None, P=None, nu=None, since=None, history=st.hist[rows],
+                                     flags=st.flags[rows], count=st.count[rows], corrections=st.corr[rows],
+                                     predicted=st.predicted[rows])
+                first_loss = ~rx & bel.flags[:, :, -1] & (bel.count > 0)
+                corrections, predicted = est._predict(bel, first_loss)
+                st.corr[rows] = corrections
+                st.predicted[rows] = predicted & ~rx
+
+    def run(self, progress: Callable[[int], None] | None = None) -> float:
+        """The whole rollout; returns the seconds spent in the first (compiling) call."""
+        from uuvgrukf.sim import kernels_nb
+
+        global _compile_s
+        T = self.T
+        args = (self.sim, self.ctrl, self.plant_k, self.plant_a, self.est, self.est_k, self.state, self.inputs, self.acc,
+                self.rec)
+        if self.hooks:
+            stops = list(np.flatnonzero(self.inputs.broadcast)) + [T]
+        else:
+            stops = list(range(0, T, max(1, T // 20))) + [T]
+        stops = sorted(set(int(s) for s in stops))
+        import numba
+
+        from uuvgrukf.runtime import loop_threads
+
+        numba.set_num_threads(min(loop_threads(self.B), numba.config.NUMBA_NUM_THREADS))
+        t0 = time.perf_counter()
+        kernels_nb.run_steps(0, 0, *args)  # an empty range: compiles (or loads from the cache) and returns
+        compile_s = time.perf_counter() - t0
+        if _compile_s is None:
+            _compile_s = compile_s
+        for a, b in zip(stops[:-1], stops[1:], strict=True):
+            if self.hooks and self.inputs.broadcast[a]:
+                self.before_broadcast(a)
+            kernels_nb.run_steps(a, b, *args)
+            if progress is not None:
+                progress(b)
+        return compile_s
+
+
+def compile_seconds() -> float | None:
+    """The first compiled call's wall time in this process (compilation or cache load plus one stretch)."""
+    return _compile_s
+
+
+def first_failure(bad: np.ndarray, N: int) -> tuple[int, int, str] | None:
+    """(row, step, what) of the earliest non-finite state, or None."""
+    rows = np.flatnonzero(bad[:, 0] >= 0)
+    if rows.size == 0:
+        return None
+    k = bad[rows, 0].min()
+    at = rows[bad[rows, 0] == k]
+    vehicle = at[bad[at, 1] < N]
+    b = int(vehicle[0]) if vehicle.size else int(at[0])
+    i = int(bad[b, 1])
+    what = (f"vehicle {i} ({'leader' if i == 0 else f'follower UUV{i + 1}'})" if i < N
+            else f"the leader estimate of follower UUV{i - N + 2}")
+    return b, int(k), what
+
+
+def rows_named(row_names: Sequence[str] | None, b: int) -> str:
+    return row_names[b] if row_names is not None else f"row {b}"

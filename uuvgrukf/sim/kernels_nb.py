@@ -1,0 +1,957 @@
+"""The compiled rollout (issue 13): the time loop of :func:`uuvgrukf.sim.rollout.rollout` in numba, one row per
+thread (``prange`` over batch rows), scalar code per vehicle and follower, no temporaries inside the loop.
+
+Every formula mirrors its numpy reference in :mod:`uuvgrukf.kernels` term by term and in the same evaluation
+order (the references are named in each docstring), so the two backends agree to rounding; the tests hold them
+to 1e-12. What differs is only how the work is laid out: the Kalman covariance prediction uses the block
+structure of A = [[I, dt I], [0, I]] (MATH Eq. 43; adding the exact zeros of the dense product changes nothing),
+and the linear solves and the Cholesky factor are written out (LU with partial pivoting, as LAPACK's gesv).
+
+The kernel runs steps [k0, k1) of every row and keeps all of its state in the arrays it is given, so the driver
+(:mod:`uuvgrukf.sim.fast`) can stop it at a broadcast instant, let torch predict for every row that needs it
+in one call, and go on. Layout of the namedtuples: see :mod:`uuvgrukf.sim.fast`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+import numpy as np
+from numba import njit, prange
+
+# the estimator's parameter arrays (built by uuvgrukf.sim.fast; rebuilt per row from row-local copies)
+Est = namedtuple("Est", "code mode trans Q R_true R_gru mode_trans Qm M")
+
+JIT = {"cache": True, "error_model": "numpy", "nogil": True}
+TWO_PI = 2.0 * np.pi
+LOG_2PI = float(np.log(2.0 * np.pi))
+
+# estimator codes per row
+IDEAL, HOLD, KALMAN, RESIDUAL, IMM = 0, 1, 2, 3, 4
+# Kalman-family modes (code KALMAN)
+M_KF, M_GRU, M_GRU_KF = 0, 1, 2
+# mean transitions
+T_KIN, T_CV = 0, 1
+# switching functions
+SW_SAT, SW_TANH, SW_SIGN = 0, 1, 2
+
+
+@njit(inline="always", **JIT)
+def wrap(a):
+    """``kinematics.wrap_angle``."""
+    return (a + np.pi) % TWO_PI - np.pi
+
+
+# ---------------------------------------------------------------- kinematics (kernels/kinematics.py, kalman.py)
+
+@njit(inline="always", **JIT)
+def body_to_ned(eta, nu, out):
+    """``kinematics.body_to_ned`` for one vehicle: ``eta (>=5,), nu (5,) -> out (5,)``."""
+    ct, st, cp, sp = math.cos(eta[3]), math.sin(eta[3]), math.cos(eta[4]), math.sin(eta[4])
+    u, v, w = nu[0], nu[1], nu[2]
+    out[0] = cp * ct * u - sp * v + cp * st * w
+    out[1] = sp * ct * u + cp * v + sp * st * w
+    out[2] = -st * u + ct * w
+    out[3] = nu[3]
+    out[4] = nu[4] / ct
+
+
+@njit(inline="always", **JIT)
+def nu_from_state(x, out):
+    """``kalman.nu_from_state`` (``kinematics.ned_to_body`` of [eta; eta_dot]): ``(10,) -> (5,)``."""
+    ct, st, cp, sp = math.cos(x[3]), math.sin(x[3]), math.cos(x[4]), math.sin(x[4])
+    xd, yd, zd = x[5], x[6], x[7]
+    out[0] = cp * ct * xd + sp * ct * yd - st * zd
+    out[1] = -sp * xd + cp * yd
+    out[2] = cp * st * xd + sp * st * yd + ct * zd
+    out[3] = x[8]
+    out[4] = x[9] * ct
+
+
+@njit(**JIT)
+def ned_rate(w, ie, nu, io):
+    """``kinematics.body_to_ned`` of the eta in row ``ie`` of ``w`` with nu held, into row ``io``."""
+    ct, st, cp, sp = math.cos(w[ie, 3]), math.sin(w[ie, 3]), math.cos(w[ie, 4]), math.sin(w[ie, 4])
+    u, v, ww = nu[0], nu[1], nu[2]
+    w[io, 0] = cp * ct * u - sp * v + cp * st * ww
+    w[io, 1] = sp * ct * u + cp * v + sp * st * ww
+    w[io, 2] = -st * u + ct * ww
+    w[io, 3] = nu[3]
+    w[io, 4] = nu[4] / ct
+
+
+@njit(**JIT)
+def kinematic_mean(x, nu, horizon, substeps, out, w):
+    """``kalman.propagate_mean_kinematic``: RK4 of eta_dot = J(eta) nu over ``horizon`` in ``substeps`` steps,
+    then eta_dot = J(eta) nu. ``x (10,) -> out (10,)``; ``w (6, 5)`` scratch rows: 0 eta, 1-4 k1-k4, 5 stage."""
+    h = horizon / substeps
+    for j in range(5):
+        w[0, j] = x[j]
+    for _ in range(substeps):
+        ned_rate(w, 0, nu, 1)
+        for j in range(5):
+            w[5, j] = w[0, j] + 0.5 * h * w[1, j]
+        ned_rate(w, 5, nu, 2)
+        for j in range(5):
+            w[5, j] = w[0, j] + 0.5 * h * w[2, j]
+        ned_rate(w, 5, nu, 3)
+        for j in range(5):
+            w[5, j] = w[0, j] + h * w[3, j]
+        ned_rate(w, 5, nu, 4)
+        for j in range(5):
+            w[0, j] = w[0, j] + (h / 6.0) * (w[1, j] + 2.0 * w[2, j] + 2.0 * w[3, j] + w[4, j])
+    ned_rate(w, 0, nu, 1)
+    for j in range(5):
+        out[j] = w[0, j]
+        out[5 + j] = w[1, j]
+
+
+@njit(**JIT)
+def mean(x, nu, trans, dt, out, w):
+    """The mean transition of ``kalman.mean_transition``: Variant B (kinematic) or Variant A (x <- A x)."""
+    if trans == T_KIN:
+        kinematic_mean(x, nu, dt, 1, out, w)
+    else:
+        for j in range(5):
+            out[j] = x[j] + dt * x[5 + j]
+            out[5 + j] = x[5 + j]
+
+
+# ---------------------------------------------------------------- Kalman filter (kernels/kalman.py)
+
+@njit(**JIT)
+def predict_cov(P, dt, Q, M1):
+    """P <- A P A^T + Q (``kalman.predict_covariance``) with A = [[I, dt I], [0, I]], in place; M1 scratch."""
+    for i in range(10):
+        for j in range(10):
+            M1[i, j] = P[i, j] + dt * P[i + 5, j] if i < 5 else P[i, j]
+    for i in range(10):
+        for j in range(10):
+            v = M1[i, j] + dt * M1[i, j + 5] if j < 5 else M1[i, j]
+            P[i, j] = v + Q[i, j]
+
+
+@njit(**JIT)
+def matmul(A, B, out):
+    n, m, p = A.shape[0], A.shape[1], B.shape[1]
+    for i in range(n):
+        for j in range(p):
+            s = 0.0
+            for k in range(m):
+                s += A[i, k] * B[k, j]
+            out[i, j] = s
+
+
+@njit(**JIT)
+def matmul_t(A, B, out):
+    """A @ B^T."""
+    n, m, p = A.shape[0], A.shape[1], B.shape[0]
+    for i in range(n):
+        for j in range(p):
+            s = 0.0
+            for k in range(m):
+                s += A[i, k] * B[j, k]
+            out[i, j] = s
+
+
+@njit(**JIT)
+def solve_into(Amat, rhs, n):
+    """Solve Amat X = rhs in place (LU with partial pivoting; ``rhs`` becomes X). Amat is destroyed."""
+    m = rhs.shape[1]
+    for c in range(n):
+        p = c
+        big = abs(Amat[c, c])
+        for r in range(c + 1, n):
+            if abs(Amat[r, c]) > big:
+                big = abs(Amat[r, c])
+                p = r
+        if p != c:
+            for j in range(n):
+                Amat[c, j], Amat[p, j] = Amat[p, j], Amat[c, j]
+            for j in range(m):
+                rhs[c, j], rhs[p, j] = rhs[p, j], rhs[c, j]
+        piv = Amat[c, c]
+        for r in range(c + 1, n):
+            f = Amat[r, c] / piv
+            if f != 0.0:
+                for j in range(c + 1, n):
+                    Amat[r, j] -= f * Amat[c, j]
+                for j in range(m):
+                    rhs[r, j] -= f * rhs[c, j]
+    for c in range(n - 1, -1, -1):
+        for j in range(m):
+            s = rhs[c, j]
+            for k in range(c + 1, n):
+                s -= Amat[c, k] * rhs[k, j]
+            rhs[c, j] = s / Amat[c, c]
+
+
+@njit(**JIT)
+def kf_update(x, P, z, R, w):
+    """The Joseph-form update of ``kalman.update`` with H = I10, in place (angles of y wrapped).
+    ``w (6, 10, 10)`` scratch."""
+    S, X, K, IKH, T1, T2 = w[0], w[1], w[2], w[3], w[4], w[5]
+    y = T2[0]
+    for i in range(10):
+        y[i] = z[i] - x[i]
+    y[3] = wrap(y[3])
+    y[4] = wrap(y[4])
+    for i in range(10):
+        for j in range(10):
+            S[i, j] = P[j, i] + R[j, i]  # S^T, S = P H^T H + R = P + R
+            X[i, j] = P[j, i]  # (P H^T)^T
+    solve_into(S, X, 10)  # X = K^T
+    for i in range(10):
+        for j in range(10):
+            K[i, j] = X[j, i]
+    for i in range(10):
+        s = 0.0
+        for j in range(10):
+            s += K[i, j] * y[j]
+        x[i] = x[i] + s
+    for i in range(10):
+        for j in range(10):
+            IKH[i, j] = (1.0 if i == j else 0.0) - K[i, j]
+    matmul(IKH, P, T1)
+    matmul_t(T1, IKH, S)  # I_KH P I_KH^T
+    matmul(K, R, T1)
+    matmul_t(T1, K, X)  # K R K^T
+    for i in range(10):
+        for j in range(10):
+            P[i, j] = S[i, j] + X[i, j]
+
+
+@njit(**JIT)
+def log_likelihood(x, P, z, R, w):
+    """``imm.log_likelihood``: log N(wrap(z - x); 0, P + R) via the Cholesky factor. ``w (2, 10, 10)``."""
+    L, y = w[0], w[1][0]
+    v = w[1][1]
+    for i in range(10):
+        y[i] = z[i] - x[i]
+    y[3] = wrap(y[3])
+    y[4] = wrap(y[4])
+    for i in range(10):
+        for j in range(i + 1):
+            s = P[i, j] + R[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = math.sqrt(s) if i == j else s / L[j, j]
+    for i in range(10):  # L v = y
+        s = y[i]
+        for k in range(i):
+            s -= L[i, k] * v[k]
+        v[i] = s / L[i, i]
+    quad = 0.0
+    logd = 0.0
+    for i in range(10):
+        quad += v[i] * v[i]
+        logd += math.log(L[i, i])
+    return -0.5 * (quad + 2.0 * logd + 10 * LOG_2PI)
+
+
+# ---------------------------------------------------------------- formation, current, controller
+
+@njit(inline="always", **JIT)
+def follower_desired(X, off, acc, d_eta, d_dot, d_ddot):
+    """``formation.follower_desired`` for one follower: leader state ``X (10,)``, offset ``(3,)``, the leader's
+    acceleration ``acc (5,)`` -> desired (eta, eta_dot, eta_ddot), ``(5,)`` each."""
+    psi, r = X[4], X[9]
+    U = math.hypot(X[5], X[6])
+    c, s = math.cos(psi), math.sin(psi)
+    rho_x, rho_y, dz = off[0], off[1], off[2]
+    px = c * rho_x - s * rho_y
+    py = s * rho_x + c * rho_y
+    a, bb = r * rho_x, U - r * rho_y
+    r_dot = acc[4]
+    d_eta[0] = X[0] + px
+    d_eta[1] = X[1] + py
+    d_eta[2] = X[2] + (dz + 0.0)
+    d_eta[3] = X[3] + 0.0
+    d_eta[4] = X[4] + math.atan2(a, bb)
+    d_dot[0] = X[5] + -r * py
+    d_dot[1] = X[6] + r * px
+    d_dot[2] = X[7] + 0.0
+    d_dot[3] = X[8] + 0.0
+    d_dot[4] = X[9] + r_dot * U * rho_x / (a * a + bb * bb)
+    d_ddot[0] = acc[0] + (-r * r * px - r_dot * py)
+    d_ddot[1] = acc[1] + (-r * r * py + r_dot * px)
+    for j in range(2, 5):
+        d_ddot[j] = acc[j] + 0.0
+
+
+@njit(inline="always", **JIT)
+def current_disturbance(fac, base, gains, th, ps, out):
+    """``current.disturbance`` for one vehicle with V_c^n = fac * base: d = [J1 K_c J1^T V_c^n; 0; 0]."""
+    vx, vy, vz = fac * base[0], fac * base[1], fac * base[2]
+    ct, st, cp, sp = math.cos(th), math.sin(th), math.cos(ps), math.sin(ps)
+    a = cp * vx + sp * vy
+    vb = cp * vy - sp * vx
+    ub = ct * a - st * vz
+    wb = st * a + ct * vz
+    ub, vb, wb = gains[0] * ub, gains[1] * vb, gains[2] * wb
+    a = ct * ub + st * wb
+    out[0] = cp * a - sp * vb
+    out[1] = sp * a + cp * vb
+    out[2] = ct * wb - st * ub
+    out[3] = 0.0
+    out[4] = 0.0
+
+
+@njit(**JIT)
+def control(C, W, eta, ed, des, dk, has_dk, u, i):
+    """``controller.control_step`` for vehicle i: u_lin into ``u[i]``, ``W[i] (5, m)`` updated in place;
+    ``des (3, N, 5)`` = (eta_d, eta_dot_d, eta_ddot_d). Indexes rows, no views (the hot loop)."""
+    kc = C.k + C.c1
+    m = C.centres.shape[0]
+    two_b2 = 2.0 * C.width ** 2
+    for j in range(5):
+        e1 = eta[i, j] - des[0, i, j]
+        if j >= 3:
+            e1 = wrap(e1)
+        e1d = ed[i, j] - des[1, i, j]
+        s = kc * e1 + e1d
+        z = s / C.phi
+        if C.sw == SW_SAT:
+            sw = min(max(z, -1.0), 1.0)
+        elif C.sw == SW_TANH:
+            sw = math.tanh(z)
+        else:
+            sw = np.sign(z)
+        if C.rbf:
+            delta = 0.0
+            for c in range(m):
+                ci = C.centres[c]
+                d2 = (e1 - ci) ** 2 + (e1d - ci) ** 2
+                hx = math.exp(-d2 / two_b2)
+                delta += W[i, j, c] * hx
+                W[i, j, c] = W[i, j, c] + C.dt * C.gamma * (hx * s - C.sigma * W[i, j, c])
+            v = des[2, i, j] - kc * e1d - delta - C.h * (s + C.beta * sw)
+        else:
+            v = des[2, i, j] - kc * e1d - C.h * (s + C.beta * sw)
+        u[i, j] = v - dk[i, j] if has_dk else v
+
+
+# ---------------------------------------------------------------- plants (kernels/plant.py, kernels/hydro.py)
+# Plant parameters: ``K`` the scalars (namedtuple ``PlantK``); ``pv (8, 5)`` the per-DOF vectors (rows SIN, COS,
+# NOM_MASS, NOM_LIN, NOM_QUAD, TAU_MAX, RATE_MAX, CUR_GAINS); per row the uncertainty phase and the mean current
+# (3,); per vehicle the true model ``tv (3, 5)`` (mass, linear, quadratic damping) and ``ts (2,)`` (restoring,
+# net weight).
+SIN, COS, NOM_MASS, NOM_LIN, NOM_QUAD, TAU_MAX, RATE_MAX, CUR_GAINS = range(8)
+
+
+@njit(inline="always", **JIT)
+def fl_accel(K, pv, phase, base, eta, v, u, t, out, dtmp):
+    """``plant.acceleration`` (mode FL): u_lin + Delta(v, t) + d(eta, t) for one vehicle."""
+    arg = K.frequency * t + phase
+    sa, ca = math.sin(arg), math.cos(arg)
+    for j in range(5):
+        slow = sa * pv[SIN, j] + ca * pv[COS, j]
+        out[j] = u[j] + (slow - K.damping * v[j])
+    if K.has_current:
+        fac = 1.0 + K.cur_var * math.sin(K.cur_freq * t)
+        current_disturbance(fac, base, pv[CUR_GAINS], eta[3], eta[4], dtmp)
+        for j in range(5):
+            out[j] = out[j] + dtmp[j]
+
+
+@njit(**JIT)
+def hydro_forces(m11, m22, m33, lin, quad, rest, nw, munk, st, ct, nu, out):
+    """``hydro.hydro_forces``: C(nu) nu + D(nu) nu + g(eta) for one vehicle."""
+    u, v, w, q, r = nu[0], nu[1], nu[2], nu[3], nu[4]
+    pitch = (m11 - m33) * u * w if munk else 0.0
+    yaw = (m22 - m11) * u * v if munk else 0.0
+    out[0] = (m33 * w * q - m22 * v * r) + (lin[0] + quad[0] * abs(u)) * u + nw * st
+    out[1] = m11 * u * r + (lin[1] + quad[1] * abs(v)) * v + 0.0
+    out[2] = -m11 * u * q + (lin[2] + quad[2] * abs(w)) * w + -nw * ct
+    out[3] = pitch + (lin[3] + quad[3] * abs(q)) * q + rest * st
+    out[4] = yaw + (lin[4] + quad[4] * abs(r)) * r + 0.0
+
+
+@njit(**JIT)
+def jdot_nu(ct, st, cp, sp, tt, nu, out):
+    """``hydro.jdot_nu``: [J1 (omega x nu_1); 0; tan(theta) q r / cos(theta)], omega = (-r tan theta, q, r)."""
+    q, r = nu[3], nu[4]
+    o0, o1, o2 = -r * tt, q, r
+    c0 = o1 * nu[2] - o2 * nu[1]
+    c1 = o2 * nu[0] - o0 * nu[2]
+    c2 = o0 * nu[1] - o1 * nu[0]
+    a = ct * c0 + st * c2
+    out[0] = cp * a - sp * c1
+    out[1] = sp * a + cp * c1
+    out[2] = ct * c2 - st * c0
+    out[3] = 0.0
+    out[4] = tt * q * r / ct
+
+
+@njit(**JIT)
+def to_body(ct, st, cp, sp, ed, out):
+    """``hydro.to_body``: nu = J^-1(eta) eta_dot."""
+    a, b = cp * ed[0] + sp * ed[1], cp * ed[1] - sp * ed[0]
+    out[0] = ct * a - st * ed[2]
+    out[1] = b
+    out[2] = st * a + ct * ed[2]
+    out[3] = ed[3]
+    out[4] = ed[4] * ct
+
+
+@njit(**JIT)
+def to_ned_add(ct, st, cp, sp, nu, out):
+    """out += J(eta) nu (``hydro.to_ned``)."""
+    a = ct * nu[0] + st * nu[2]
+    out[0] = out[0] + (cp * a - sp * nu[1])
+    out[1] = out[1] + (sp * a + cp * nu[1])
+    out[2] = out[2] + (ct * nu[2] - st * nu[0])
+    out[3] = out[3] + nu[3]
+    out[4] = out[4] + nu[4] / ct
+
+
+@njit(**JIT)
+def thrust(K, pv, eta, ed, u, prev, dt, out, w):
+    """``hydro.thrust``: the linearising law on the nominal model (``hydro.linearising_tau``:
+    M J^-1 [u_lin - Jdot nu] + C nu + D nu + g), then the rate limit against ``prev`` and the amplitude limit;
+    returns whether any DOF was limited."""
+    th, ps = eta[3], eta[4]
+    ct, st, cp, sp = math.cos(th), math.sin(th), math.cos(ps), math.sin(ps)
+    tt = math.tan(th)
+    nu, jd, tmp, body, f = w[0], w[1], w[2], w[3], w[4]
+    to_body(ct, st, cp, sp, ed, nu)
+    jdot_nu(ct, st, cp, sp, tt, nu, jd)
+    for j in range(5):
+        tmp[j] = u[j] - jd[j]
+    to_body(ct, st, cp, sp, tmp, body)
+    mass = pv[NOM_MASS]
+    hydro_forces(mass[0], mass[1], mass[2], pv[NOM_LIN], pv[NOM_QUAD], K.nom_rest, K.nom_nw, K.munk, st, ct, nu, f)
+    sat = False
+    for j in range(5):
+        cmd = mass[j] * body[j] + f[j]
+        v = cmd
+        if K.has_rate:
+            step = pv[RATE_MAX, j] * dt
+            v = min(max(v, prev[j] - step), prev[j] + step)
+        if K.has_tau_max:
+            v = min(max(v, -pv[TAU_MAX, j]), pv[TAU_MAX, j])
+        out[j] = v
+        if v != cmd:
+            sat = True
+    return sat
+
+
+@njit(**JIT)
+def hydro_accel(K, pv, phase, base, tv, ts, eta, ed, tau, t, out, w):
+    """``hydro.acceleration`` on the TRUE model (plus the lumped Delta of MATH S2 when configured)."""
+    th, ps = eta[3], eta[4]
+    ct, st, cp, sp = math.cos(th), math.sin(th), math.cos(ps), math.sin(ps)
+    tt = math.tan(th)
+    nu, nur, f, nud = w[0], w[1], w[2], w[3]
+    to_body(ct, st, cp, sp, ed, nu)
+    for j in range(5):
+        nur[j] = nu[j]
+    dc0 = dc1 = dc2 = 0.0
+    if K.has_current:
+        fac = 1.0 + K.cur_var * math.sin(K.cur_freq * t)
+        rate = K.cur_var * K.cur_freq * math.cos(K.cur_freq * t)
+        vx, vy, vz = fac * base[0], fac * base[1], fac * base[2]
+        rx, ry, rz = rate * base[0], rate * base[1], rate * base[2]
+        a, bb = cp * vx + sp * vy, cp * vy - sp * vx
+        c0, c1, c2 = ct * a - st * vz, bb, st * a + ct * vz
+        a, bb = cp * rx + sp * ry, cp * ry - sp * rx
+        e0, e1, e2 = ct * a - st * rz, bb, st * a + ct * rz
+        o0, o1, o2 = -nu[4] * tt, nu[3], nu[4]
+        w0 = o1 * c2 - o2 * c1
+        w1 = o2 * c0 - o0 * c2
+        w2 = o0 * c1 - o1 * c0
+        dc0, dc1, dc2 = e0 - w0, e1 - w1, e2 - w2
+        nur[0] -= c0
+        nur[1] -= c1
+        nur[2] -= c2
+    mass = tv[0]
+    hydro_forces(mass[0], mass[1], mass[2], tv[1], tv[2], ts[0], ts[1], K.munk, st, ct, nur, f)
+    for j in range(5):
+        nud[j] = (tau[j] - f[j]) / mass[j]
+    if K.has_current:
+        nud[0] += dc0
+        nud[1] += dc1
+        nud[2] += dc2
+    jdot_nu(ct, st, cp, sp, tt, nu, out)
+    to_ned_add(ct, st, cp, sp, nud, out)
+    if K.lumped:
+        arg = K.frequency * t + phase
+        sa, ca = math.sin(arg), math.cos(arg)
+        for j in range(5):
+            out[j] = out[j] + ((sa * pv[SIN, j] + ca * pv[COS, j]) - K.damping * ed[j])
+
+
+@njit(inline="always", **JIT)
+def stage_accel(K, pv, phase, base, tv, ts, eta, ed, u, tau, t, dt, out, w, tau_i):
+    """One RK4 stage's acceleration of a vehicle: mode FL, or mode NL with tau held or re-evaluated."""
+    if K.mode == 0:
+        fl_accel(K, pv, phase, base, eta, ed, u, t, out, w[0])
+        return False
+    if K.hold_tau:
+        hydro_accel(K, pv, phase, base, tv, ts, eta, ed, tau, t, out, w)
+        return False
+    sat = thrust(K, pv, eta, ed, u, tau, dt, tau_i, w)
+    hydro_accel(K, pv, phase, base, tv, ts, eta, ed, tau_i, t, out, w)
+    return sat
+
+
+@njit(**JIT)
+def fl_accel_rows(K, pv, phase, base, u, i, t, rk, ie, iv, io):
+    """``plant.acceleration`` (mode FL) of vehicle i into ``rk[io]``, for the stage state (rk[ie], rk[iv]):
+    u_lin + Delta(v, t) + d(eta, t), indexing rows of one scratch array (no views in the hot loop)."""
+    arg = K.frequency * t + phase
+    sa, ca = math.sin(arg), math.cos(arg)
+    for j in range(5):
+        rk[io, j] = u[i, j] + ((sa * pv[SIN, j] + ca * pv[COS, j]) - K.damping * rk[iv, j])
+    if K.has_current:
+        fac = 1.0 + K.cur_var * math.sin(K.cur_freq * t)
+        vx, vy, vz = fac * base[0], fac * base[1], fac * base[2]
+        th, ps = rk[ie, 3], rk[ie, 4]
+        ct, st, cp, sp = math.cos(th), math.sin(th), math.cos(ps), math.sin(ps)
+        a = cp * vx + sp * vy
+        vb = cp * vy - sp * vx
+        ub = ct * a - st * vz
+        wb = st * a + ct * vz
+        ub, vb, wb = pv[CUR_GAINS, 0] * ub, pv[CUR_GAINS, 1] * vb, pv[CUR_GAINS, 2] * wb
+        a = ct * ub + st * wb
+        rk[io, 0] = rk[io, 0] + (cp * a - sp * vb)
+        rk[io, 1] = rk[io, 1] + (sp * a + cp * vb)
+        rk[io, 2] = rk[io, 2] + (ct * wb - st * ub)
+
+
+@njit(**JIT)
+def fl_advance(K, pv, phase, base, eta, ed, u, i, t, dt, rk):
+    """``plant.plant_step``: RK4 sub-steps of one control period of vehicle i, in place on (eta[i], ed[i]).
+    Rows of ``rk (12, 5)``: 0 k1v, 1 k2x, 2 k2v, 3 k3x, 4 k3v, 5 k4x, 6 k4v, 7 stage eta, 8 eta, 9 eta_dot."""
+    n = K.substeps
+    h = dt / n
+    for j in range(5):
+        rk[8, j] = eta[i, j]
+        rk[9, j] = ed[i, j]
+    for s in range(n):
+        ti = t + s * h
+        fl_accel_rows(K, pv, phase, base, u, i, ti, rk, 8, 9, 0)
+        for j in range(5):
+            rk[1, j] = rk[9, j] + 0.5 * h * rk[0, j]
+            rk[7, j] = rk[8, j] + 0.5 * h * rk[9, j]
+        fl_accel_rows(K, pv, phase, base, u, i, ti + 0.5 * h, rk, 7, 1, 2)
+        for j in range(5):
+            rk[3, j] = rk[9, j] + 0.5 * h * rk[2, j]
+            rk[7, j] = rk[8, j] + 0.5 * h * rk[1, j]
+        fl_accel_rows(K, pv, phase, base, u, i, ti + 0.5 * h, rk, 7, 3, 4)
+        for j in range(5):
+            rk[5, j] = rk[9, j] + h * rk[4, j]
+            rk[7, j] = rk[8, j] + h * rk[3, j]
+        fl_accel_rows(K, pv, phase, base, u, i, ti + h, rk, 7, 5, 6)
+        for j in range(5):
+            e_new = rk[8, j] + (h / 6.0) * (rk[9, j] + 2.0 * rk[1, j] + 2.0 * rk[3, j] + rk[5, j])
+            rk[9, j] = rk[9, j] + (h / 6.0) * (rk[0, j] + 2.0 * rk[2, j] + 2.0 * rk[4, j] + rk[6, j])
+            rk[8, j] = e_new
+    for j in range(5):
+        eta[i, j] = rk[8, j]
+        ed[i, j] = rk[9, j]
+
+
+@njit(inline="always", **JIT)
+def advance(K, pv, phase, base, tv, ts, eta, ed, u, tau, t, dt, w, rk):
+    """``plant.plant_step`` / ``hydro.hydro_step``: RK4 sub-steps of one control period, in place on (eta, ed);
+    returns whether a re-evaluated stage was limited."""
+    n = K.substeps
+    h = dt / n
+    k1v, k2x, k2v, k3x, k3v, k4x, k4v, st, tau_i = rk[0], rk[1], rk[2], rk[3], rk[4], rk[5], rk[6], rk[7], rk[8]
+    sat = False
+    for s in range(n):
+        ti = t + s * h
+        sat |= stage_accel(K, pv, phase, base, tv, ts, eta, ed, u, tau, ti, dt, k1v, w, tau_i)
+        for j in range(5):
+            k2x[j] = ed[j] + 0.5 * h * k1v[j]
+            st[j] = eta[j] + 0.5 * h * ed[j]
+        sat |= stage_accel(K, pv, phase, base, tv, ts, st, k2x, u, tau, ti + 0.5 * h, dt, k2v, w, tau_i)
+        for j in range(5):
+            k3x[j] = ed[j] + 0.5 * h * k2v[j]
+            st[j] = eta[j] + 0.5 * h * k2x[j]
+        sat |= stage_accel(K, pv, phase, base, tv, ts, st, k3x, u, tau, ti + 0.5 * h, dt, k3v, w, tau_i)
+        for j in range(5):
+            k4x[j] = ed[j] + h * k3v[j]
+            st[j] = eta[j] + h * k3x[j]
+        sat |= stage_accel(K, pv, phase, base, tv, ts, st, k4x, u, tau, ti + h, dt, k4v, w, tau_i)
+        for j in range(5):
+            e_new = eta[j] + (h / 6.0) * (ed[j] + 2.0 * k2x[j] + 2.0 * k3x[j] + k4x[j])
+            ed[j] = ed[j] + (h / 6.0) * (k1v[j] + 2.0 * k2v[j] + 2.0 * k3v[j] + k4v[j])
+            eta[j] = e_new
+    return sat
+
+
+# ---------------------------------------------------------------- estimators (estimators/*.py)
+# Per row, the loop works on row-local copies of the estimator state (``L`` below: x, P, nu, since, count,
+# hist, flags, corr, predicted, and the IMM's arrays), written back when the stretch ends.
+
+@njit(**JIT)
+def push(hist, sample, n):
+    for i in range(n - 1):
+        for j in range(10):
+            hist[i, j] = hist[i + 1, j]
+    for j in range(10):
+        hist[n - 1, j] = sample[j]
+
+
+@njit(**JIT)
+def residual_correction(H, slot, corr, since, out):
+    """``ResidualFamily._correction`` added to ``out``: c(tau) interpolated between the horizons."""
+    j = min(max(since / slot, 1.0), float(H))
+    lo = int(math.floor(j))
+    hi = min(lo + 1, H)
+    wgt = j - lo
+    for q in range(10):
+        out[q] = out[q] + ((1.0 - wgt) * corr[lo - 1, q] + wgt * corr[hi - 1, q])
+
+
+@njit(inline="always", **JIT)
+def imm_step(EL, K, xm, Pm, num, mu, oldx, x0, P0, since, interact, k, rx, packet, out, w, wm, M1, tmp):
+    """``IMM.step`` for one follower (mode arrays ``(n, ...)``); writes X_hat into ``out``; returns since."""
+    n = K.n_modes
+    old, cbar, loglam = tmp[0], tmp[2], tmp[3]
+    if k >= 1:
+        since += 1
+        for j in range(n):
+            for q in range(10):
+                oldx[j, q] = xm[j, q]
+        if interact:
+            for jj in range(n):
+                s = 0.0
+                for i in range(n):
+                    s += mu[i] * EL.M[i, jj]
+                cbar[jj] = s
+            for jj in range(n):
+                for q in range(10):
+                    s = 0.0
+                    for i in range(n):
+                        s += EL.M[i, jj] * mu[i] / cbar[jj] * oldx[i, q]
+                    x0[jj, q] = s
+            for jj in range(n):
+                for p in range(10):
+                    for q in range(10):
+                        s1 = 0.0
+                        s2 = 0.0
+                        for i in range(n):
+                            om = EL.M[i, jj] * mu[i] / cbar[jj]
+                            s1 += om * Pm[i, p, q]
+                            s2 += om * (oldx[i, p] - x0[jj, p]) * (oldx[i, q] - x0[jj, q])
+                        P0[jj, p, q] = s1 + s2
+            for jj in range(n):
+                for q in range(10):
+                    xm[jj, q] = x0[jj, q]
+                    for p in range(10):
+                        Pm[jj, p, q] = P0[jj, p, q]
+                nu_from_state(xm[jj], num[jj])
+        for jj in range(n):
+            for q in range(10):
+                old[q] = xm[jj, q]
+            mean(old, num[jj], EL.mode_trans[jj], K.dt, xm[jj], w)
+            predict_cov(Pm[jj], K.dt, EL.Qm[jj], M1)
+        if K.coast >= 0 and since > K.coast:
+            for jj in range(n):
+                for q in range(10):
+                    xm[jj, q] = oldx[jj, q]
+    if rx:
+        R = EL.R_true[2]
+        for jj in range(n):
+            loglam[jj] = log_likelihood(xm[jj], Pm[jj], packet, R, wm)
+            kf_update(xm[jj], Pm[jj], packet, R, wm)
+        big = -np.inf
+        for jj in range(n):
+            s = 0.0
+            for i in range(n):
+                s += mu[i] * EL.M[i, jj]
+            cbar[jj] = math.log(s) + loglam[jj]
+            big = max(big, cbar[jj])
+        tot = 0.0
+        for jj in range(n):
+            cbar[jj] = math.exp(cbar[jj] - big)
+            tot += cbar[jj]
+        for jj in range(n):
+            mu[jj] = cbar[jj] / tot
+        since = 0
+    for q in range(10):
+        s = 0.0
+        for jj in range(n):
+            s += mu[jj] * xm[jj, q]
+        out[q] = s
+    return since
+
+
+@njit(inline="always", **JIT)
+def kalman_step(EL, K, code, mode, x, P, nu, since, count, hist, flags, corr, predicted, need, z, k, bc, rx, packet,
+                out, w, wm, M1, tmp):
+    """``KalmanFamily.step`` (code KALMAN) / ``ResidualFamily.step`` (code RESIDUAL) for one follower; writes
+    X_hat into ``out``; returns (since, count)."""
+    fam = code - KALMAN  # 0: Kalman family, 1: residual family
+    if k >= 1:
+        since += 1
+        old = tmp[0]
+        for j in range(10):
+            old[j] = x[j]
+        mean(old, nu, EL.trans[fam], K.dt, x, w)
+        predict_cov(P, K.dt, EL.Q[fam], M1)
+        if K.coast >= 0 and since > K.coast:
+            for j in range(10):
+                x[j] = old[j]
+    if bc:
+        if rx:
+            kf_update(x, P, packet, EL.R_true[fam], wm)
+        if code == KALMAN:
+            if mode != M_KF and need:
+                if mode == M_GRU_KF:
+                    kf_update(x, P, z, EL.R_gru, wm)
+                else:
+                    for p in range(10):
+                        x[p] = z[p]
+                        for q in range(10):
+                            P[p, q] = EL.R_gru[p, q]
+            if mode != M_KF:
+                push(hist, packet if rx else x, K.L)
+        else:
+            fill = tmp[1]
+            if count > 0:
+                last = hist[K.L - 1]
+                nu_from_state(last, tmp[2])
+                kinematic_mean(last, tmp[2], K.fill_s, K.fill_steps, fill, w)
+            else:
+                for q in range(10):
+                    fill[q] = x[q]
+            push(hist, packet if rx else fill, K.L)
+            for i in range(K.L - 1):
+                flags[i] = flags[i + 1]
+            flags[K.L - 1] = rx
+        count = min(count + 1, K.L)
+        if rx:
+            since = 0
+        nu_from_state(x, nu)
+    for q in range(10):
+        out[q] = x[q]
+    if code == RESIDUAL and predicted:
+        residual_correction(K.H, K.slot, corr, since, out)
+    return since, count
+
+
+# ---------------------------------------------------------------- the loop
+
+@njit(inline="always", **JIT)
+def accumulate(S, A, b, f, k, e, d, rx, phase):
+    """``stream.update`` for one follower (same order of operations)."""
+    band = S.band
+    for q in range(10):
+        if abs(e[q]) > band[b, q]:
+            A.last_out[b, f, q] = k
+    if rx:
+        A.last_rx[b, f] = k
+    if k >= S.first_after:
+        for q in range(10):
+            ae = abs(e[q])
+            A.max_after[b, f, q] = max(A.max_after[b, f, q], ae)
+            A.sumsq[b, f, q] += e[q] * e[q]
+            if k >= 1 and k - 1 >= S.first_after:
+                dd = e[q] - A.prev_e[b, f, q]
+                A.jit_max[b, f, q] = max(A.jit_max[b, f, q], abs(dd))
+                A.jit_sumsq[b, f, q] += dd * dd
+        A.d_sumsq[b, f] += d * d
+        A.d_max[b, f] = max(A.d_max[b, f], d)
+        pos = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+        pos_abs = max(max(abs(e[0]), abs(e[1])), abs(e[2]))
+        p = 1 if phase else 0
+        A.ph_pos_sumsq[b, f, p] += pos * pos
+        A.ph_est_sumsq[b, f, p] += d * d
+        A.ph_pos_max[b, f, p] = max(A.ph_pos_max[b, f, p], pos_abs)
+        A.ph_est_max[b, f, p] = max(A.ph_est_max[b, f, p], d)
+        A.ph_n[b, f, p] += 1
+        age = k * S.dt - A.last_rx[b, f] * S.dt + S.tol
+        nb = -1
+        for i in range(S.age_edges.shape[0]):
+            if S.age_edges[i] <= age:
+                nb += 1
+        A.age_sumsq[b, f, nb] += d * d
+        A.age_n[b, f, nb] += 1
+    if k >= 1 and k - 1 >= S.first_after and rx:
+        A.bp_sum[b, f] += A.prev_d[b, f]
+        A.bp_max[b, f] = max(A.bp_max[b, f], A.prev_d[b, f])
+        A.bp_n[b, f] += 1
+    for q in range(10):
+        A.prev_e[b, f, q] = e[q]
+    A.prev_d[b, f] = d
+
+
+@njit(**JIT)
+def run_row(b, k0, k1, S, C, PK, PA, E, K, X, I, A, R):
+    """Steps [k0, k1) of row b (on row-local copies of its state, written back at the end)."""
+    N, F, dt = S.N, S.F, S.dt
+    Fm = max(F, 1)
+    # row-local state
+    eta, ed, W, tau_s = X.eta[b].copy(), X.eta_dot[b].copy(), X.W[b].copy(), X.tau[b].copy()
+    x, P, nu = X.x[b].copy(), X.P[b].copy(), X.nu[b].copy()
+    since, count = X.since[b].copy(), X.count[b].copy()
+    hist, flags, corr, predicted = X.hist[b].copy(), X.flags[b].copy(), X.corr[b].copy(), X.predicted[b].copy()
+    imm_x, imm_P, imm_nu, imm_mu = X.imm_x[b].copy(), X.imm_P[b].copy(), X.imm_nu[b].copy(), X.imm_mu[b].copy()
+    imm_old, imm_x0, imm_P0 = np.empty_like(imm_x), np.empty_like(imm_x), np.empty_like(imm_P)
+    interact = X.interact[b]
+    gru_z, gru_need = I.gru_z[b].copy(), I.gru_need[b].copy()
+    phase_b, base, tv, ts = PA.phase[b], PA.cur_base[b].copy(), PA.tv[b].copy(), PA.ts[b].copy()
+    # row-local copies of the small shared parameter arrays: views of shared arrays inside the loop would touch
+    # their reference counts from every thread at once
+    pv = PA.pv.copy()
+    offsets = S.offsets.copy()
+    EL = Est(E.code, E.mode, E.trans.copy(), E.Q.copy(), E.R_true.copy(), E.R_gru.copy(), E.mode_trans.copy(),
+             E.Qm.copy(), E.M.copy())
+    code, mode = E.code[b], E.mode[b]
+    # scratch
+    leader = np.empty(10)
+    packet = np.empty(10)
+    xhat = np.empty((Fm, 10))
+    des = np.empty((3, N, 5))  # eta_d, eta_dot_d, eta_ddot_d used for control
+    tru = np.empty((3, Fm, 5))  # followers' desired from the true leader
+    acc5 = np.empty(5)
+    u = np.empty((N, 5))
+    dk = np.zeros((N, 5))
+    e = np.empty(10)
+    w = np.empty((6, 5))
+    wm = np.empty((6, 10, 10))
+    M1 = np.empty((10, 10))
+    tmp = np.empty((4, 10))
+    hw = np.empty((5, 5))
+    rk = np.empty((12, 5))
+    tau = np.empty(5)
+    pr = S.plan_rows[b]
+    r = R.save_idx[b]
+    has_noise = I.noise.shape[0] > 0
+    nf = I.noise.shape[2] if has_noise else 1
+    has_dk = C.compensate and PK.has_current
+    bad_k, bad_what = -1, -1
+    for k in range(k0, k1):
+        t = k * dt
+        for j in range(5):
+            leader[j] = eta[0, j]
+            leader[5 + j] = ed[0, j]
+        bc = I.broadcast[k]
+        m = I.bindex[k]
+        for f in range(F):
+            rx = bc and I.received[b, k, f]
+            if bc:
+                for q in range(10):
+                    packet[q] = leader[q] + I.noise[b, m, f if nf > 1 else 0, q] if has_noise else leader[q]
+            out = xhat[f]
+            if code == IDEAL:
+                for q in range(10):
+                    out[q] = leader[q]
+            elif code == HOLD:
+                if rx:
+                    for q in range(10):
+                        x[f, q] = packet[q]
+                for q in range(10):
+                    out[q] = x[f, q]
+            elif code == IMM:
+                since[f] = imm_step(EL, K, imm_x[f], imm_P[f], imm_nu[f], imm_mu[f], imm_old[f], imm_x0[f],
+                                    imm_P0[f], since[f], interact, k, rx, packet, out, w, wm, M1, tmp)
+                if r >= 0:
+                    for jj in range(K.n_modes):
+                        R.extra[r, k, f, jj] = imm_mu[f, jj]
+            else:
+                since[f], count[f] = kalman_step(EL, K, code, mode, x[f], P[f], nu[f], since[f], count[f], hist[f],
+                                                 flags[f], corr[f], predicted[f], gru_need[f] and bc, gru_z[f], k,
+                                                 bc, rx, packet, out, w, wm, M1, tmp)
+        interact = bc
+        for j in range(5):
+            des[0, 0, j] = S.plan_eta[pr, k, j]
+            des[1, 0, j] = S.plan_dot[pr, k, j]
+            des[2, 0, j] = S.plan_ddot[pr, k, j]
+            acc5[j] = des[2, 0, j]
+        for f in range(F):
+            off = offsets[f]
+            follower_desired(xhat[f], off, acc5, des[0, f + 1], des[1, f + 1], des[2, f + 1])
+            follower_desired(leader, off, acc5, tru[0, f], tru[1, f], tru[2, f])
+        if has_dk:
+            fac = 1.0 + PK.cur_var * math.sin(PK.cur_freq * t)
+            for i in range(N):
+                current_disturbance(fac, base, pv[CUR_GAINS], eta[i, 3], eta[i, 4], dk[i])
+        for i in range(N):
+            control(C, W, eta, ed, des, dk, has_dk, u, i)
+            for j in range(5):
+                if not np.isfinite(u[i, j]) and bad_what < 0:
+                    bad_what = i
+        if r >= 0:
+            for i in range(N):
+                for j in range(5):
+                    R.eta[r, k, i, j] = eta[i, j]
+                    R.eta_dot[r, k, i, j] = ed[i, j]
+                    R.u_lin[r, k, i, j] = u[i, j]
+                    if i == 0:
+                        R.eta_d[r, k, 0, j] = des[0, 0, j]
+                        R.eta_dot_d[r, k, 0, j] = des[1, 0, j]
+                    else:
+                        R.eta_d[r, k, i, j] = tru[0, i - 1, j]
+                        R.eta_dot_d[r, k, i, j] = tru[1, i - 1, j]
+            for f in range(F):
+                for q in range(10):
+                    R.hat[r, k, f, q] = xhat[f, q]
+        if bad_what < 0:
+            for f in range(F):
+                for q in range(10):
+                    if not np.isfinite(xhat[f, q]) and bad_what < 0:
+                        bad_what = N + f
+        if bad_what >= 0:
+            bad_k = k
+            break
+        # streaming metrics on the states at t_k (before the plant moves)
+        if S.metrics:
+            phase = S.phase[pr, k]
+            for f in range(F):
+                for j in range(5):
+                    e[j] = eta[f + 1, j] - tru[0, f, j]
+                    e[5 + j] = ed[f + 1, j] - tru[1, f, j]
+                e[3] = wrap(e[3])
+                e[4] = wrap(e[4])
+                dx = xhat[f, 0] - leader[0]
+                dy = xhat[f, 1] - leader[1]
+                dz = xhat[f, 2] - leader[2]
+                d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                accumulate(S, A, b, f, k, e, d, bc and I.received[b, k, f], phase)
+            for i in range(N):
+                for j in range(i + 1, N):
+                    dx = eta[i, 0] - eta[j, 0]
+                    dy = eta[i, 1] - eta[j, 1]
+                    dz = eta[i, 2] - eta[j, 2]
+                    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+                    A.min_sep[b, i] = min(A.min_sep[b, i], dist)
+                    A.min_sep[b, j] = min(A.min_sep[b, j], dist)
+        step = k + 1 < S.T
+        for i in range(N):
+            sat = False
+            if PK.mode == 1:
+                sat = thrust(PK, pv, eta[i], ed[i], u[i], tau_s[i], dt, tau, hw)
+                for j in range(5):
+                    tau_s[i, j] = tau[j]
+            if step and PK.mode == 0:
+                fl_advance(PK, pv, phase_b, base, eta, ed, u, i, t, dt, rk)
+            elif step:
+                sat |= advance(PK, pv, phase_b, base, tv[i], ts[i], eta[i], ed[i], u[i], tau_s[i], t, dt, hw, rk)
+            if S.metrics and sat:
+                A.sat_n[b, i] += 1
+            if r >= 0:
+                R.saturated[r, k, i] = sat
+                for j in range(5):
+                    R.tau[r, k, i, j] = tau_s[i, j] if PK.mode == 1 else np.nan
+    # write the row's state back
+    X.eta[b], X.eta_dot[b], X.W[b], X.tau[b] = eta, ed, W, tau_s
+    X.x[b], X.P[b], X.nu[b], X.since[b], X.count[b] = x, P, nu, since, count
+    X.hist[b], X.flags[b] = hist, flags
+    X.imm_x[b], X.imm_P[b], X.imm_nu[b], X.imm_mu[b] = imm_x, imm_P, imm_nu, imm_mu
+    X.interact[b] = interact
+    if bad_k >= 0:
+        X.bad[b, 0], X.bad[b, 1] = bad_k, bad_what
+
+
+@njit(parallel=True, **JIT)
+def run_steps(k0, k1, S, C, PK, PA, E, K, X, I, A, R):
+    """Steps [k0, k1) of every row that has not failed (``X.bad[b, 0] < 0``)."""
+    for b in prange(X.eta.shape[0]):
+        if X.bad[b, 0] < 0:
+            run_row(b, k0, k1, S, C, PK, PA, E, K, X, I, A, R)
