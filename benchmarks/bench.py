@@ -86,6 +86,32 @@ def rollout_rate(cfg: Config, batch: int, names: list[str], backend: str, predic
     return B * T * p.n_vehicles / (time.perf_counter() - t0)
 
 
+def numba_kf_loop():
+    """The compiled kernel's Kalman work per row (uuvgrukf.sim.kernels_nb: Variant B mean, structured A P A^T + Q,
+    the Joseph update) in a loop of its own, so that it is timed without the rest of the rollout."""
+    from numba import njit, prange
+
+    from uuvgrukf.sim import kernels_nb as K
+
+    @njit(parallel=True)
+    def kf_loop(x, P, nu, Q, R, use, steps, dt):
+        for b in prange(x.shape[0]):
+            old, z = np.empty(10), np.empty(10)
+            w, wm, M1 = np.empty((6, 5)), np.empty((6, 10, 10)), np.empty((10, 10))
+            xb, Pb = x[b], P[b]
+            for k in range(steps):
+                for j in range(10):
+                    old[j] = xb[j]
+                K.kinematic_mean(old, nu[b], dt, 1, xb, w)
+                K.predict_cov(Pb, dt, Q, M1)
+                if k % 40 == 0 and use[k // 40, b]:
+                    for j in range(10):
+                        z[j] = xb[j] + 0.01
+                    K.kf_update(xb, Pb, z, R, wm)
+
+    return kf_loop
+
+
 def kf_per_step(backend: str, rows: int, steps: int) -> float:
     """Seconds per filter-step of the Kalman family's work: predict every step, update every 40th."""
     rng = np.random.default_rng(0)
@@ -96,8 +122,7 @@ def kf_per_step(backend: str, rows: int, steps: int) -> float:
     nu = np.tile([1.5, 0, 0, 0, 0.03], (rows, 1))
     use = rng.random((steps // 40 + 1, rows)) > 0.1
     if backend == "numba":
-        from benchmarks.kf_numba import kf_loop
-
+        kf_loop = numba_kf_loop()
         kf_loop(x.copy(), P.copy(), nu, Q, R, use, 2, 0.1)  # compile
         t0 = time.perf_counter()
         kf_loop(x.copy(), P.copy(), nu, Q, R, use, steps, 0.1)

@@ -5,7 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from uuvgrukf.analysis import metrics as M  # noqa: N812
+from uuvgrukf.analysis import metrics as M
 from uuvgrukf.config import Config, EvaluateConfig
 from uuvgrukf.stages.evaluate import metrics_table, simulate
 

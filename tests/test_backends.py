@@ -16,16 +16,16 @@ import pytest
 from tests.conftest import short_config
 from uuvgrukf.config import (
     ChannelConfig,
-    Config,
     ChannelKind,
+    Config,
     EvaluateConfig,
     LeaderMode,
     ScenarioKind,
     SimBackend,
     Switching,
 )
-from uuvgrukf.config.groups import PlantConfig, PlantKind, ThrustHold
 from uuvgrukf.config.checks import validate
+from uuvgrukf.config.groups import PlantConfig, PlantKind, ThrustHold
 from uuvgrukf.stages import evaluate
 
 pytest.importorskip("numba")
@@ -132,14 +132,18 @@ def test_rate_limit_chaos_is_the_models():
 
     cfg = config(40.0, names=["ideal"], episodes=1, sim=replace(Config().sim, backend=SimBackend.numpy))
     spread = {}
+    original = sim_params.initial_state
+
+    def perturbed(cfg_, p):
+        return tuple(x * (1 + 1e-15) for x in original(cfg_, p))
+
     for label, plant in (("tight", replace(HYDRO, tau_max=[20.0, 5.0, 5.0, 2.0, 0.5],
                                            tau_rate_max=[10.0, 5.0, 5.0, 2.0, 1.0], substeps=2)),
                          ("used", RATE_LIMITED)):
         c = replace(cfg, plant=plant)
         a = evaluate.simulate(c, show_progress=False)[0]
-        original = sim_params.initial_state
         try:
-            evaluate.initial_state = lambda cfg_, p: tuple(x * (1 + 1e-15) for x in original(cfg_, p))
+            evaluate.initial_state = perturbed
             b = evaluate.simulate(c, show_progress=False)[0]
         finally:
             evaluate.initial_state = original
@@ -195,9 +199,8 @@ class Residual:
     target = "residual"
     sample_period_s = 4.0
     history_length = 6
-    horizons_s = [4.0, 8.0, 12.0, 16.0]
-
     def __init__(self) -> None:
+        self.horizons_s = [4.0, 8.0, 12.0, 16.0]
         self.R = np.full((4, 10), 1e-2)
         self.Q = self.R
         self.gains = self.Q / (self.Q + self.R)
@@ -301,3 +304,31 @@ def test_filterpy_backend_falls_back_to_numpy():
     cfg = replace(cfg, kalman=replace(cfg.kalman, backend=KFBackendKind.filterpy))
     rec = evaluate.simulate(cfg, show_progress=False)[0]
     assert rec.backend == "numpy"
+
+
+def test_streamed_metrics_equal_the_post_hoc_definitions():
+    """The accumulators against the record-based functions of analysis.metrics / analysis.estimate (which sum
+    pairwise, so they agree to rounding, not bit for bit)."""
+    from uuvgrukf.analysis import estimate
+    from uuvgrukf.analysis import metrics as M
+
+    cfg = config(120.0, channel=ChannelConfig(kind=ChannelKind.gilbert_elliott, loss_rate=0.4, mean_burst=3.0))
+    cfg = replace(cfg, scenario=replace(cfg.scenario, kind=ScenarioKind.random),
+                  evaluate=replace(cfg.evaluate, leader=LeaderMode.drawn))
+    validate(cfg)
+    rec = evaluate.simulate(cfg, show_progress=False)[0]
+    e = np.moveaxis(M.errors(rec.eta, rec.eta_dot, rec.eta_d, rec.eta_dot_d)[:, :, 1:], 1, 2)
+    E = cfg.evaluate.episodes
+    m = cfg.metrics
+    for rows, band in ((slice(0, E), M.bands(m.band_position, m.band_angle, m.band_speed, m.band_rate)),
+                       (slice(E, None), M.bands(m.band_position_loss, m.band_angle, m.band_speed, m.band_rate))):
+        for name, want in M.follower_metrics(e[rows], rec.t, band, m.t0_s).items():
+            np.testing.assert_allclose(rec.metrics[name][rows], want, rtol=1e-11, atol=1e-12, err_msg=name)
+    np.testing.assert_allclose(rec.metrics["min_separation_m"], M.min_separation(rec.eta[..., :3]), rtol=1e-12)
+    period = round(cfg.channel.broadcast_period_s / cfg.scenario.dt)
+    phase = estimate.manoeuvring(estimate.changes(rec.yaw_cmd, rec.dive_cmd), period)[:, None]
+    d = estimate.distance(np.moveaxis(rec.hat[..., :3], 1, 2), np.moveaxis(rec.eta[:, :, :1, :3], 1, 2))
+    post = estimate.estimate_metrics(rec.t, m.t0_s, e[..., :3], d, np.moveaxis(rec.received, 1, 2), phase)
+    assert phase.any() and (~phase).any()  # both phases occur
+    for name, want in post.items():
+        np.testing.assert_allclose(rec.metrics[name], want, rtol=1e-11, atol=1e-12, err_msg=name)

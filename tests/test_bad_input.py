@@ -37,14 +37,14 @@ def test_a_run_that_cannot_fit_in_memory_is_refused_before_allocating(tmp_path):
                    names=("evaluate.chunk_episodes", "evaluate.save_timeseries"))
 
 
-def test_memory_estimate_grows_with_the_rollout_and_is_bounded_by_chunking():
+def test_memory_estimate_follows_the_saved_episodes():
     cfg = Config()
-    full = memory_needed(cfg)
-    chunked = memory_needed(Config(evaluate=EvaluateConfig(chunk_episodes=1)))
-    no_series = memory_needed(Config(evaluate=EvaluateConfig(chunk_episodes=1, save_timeseries=0)))
-    assert full > 10 * chunked > 10 * no_series > 0
-    # 100 rows x 15000 steps x 3 vehicles: the record alone is 1.14e9 bytes
-    assert 1.14e9 < full < 4e9
+    full = memory_needed(cfg)  # one saved episode per estimator; every other row streams its metrics
+    every = memory_needed(Config(evaluate=EvaluateConfig(save_timeseries=20)))
+    no_series = memory_needed(Config(evaluate=EvaluateConfig(save_timeseries=0)))
+    assert every > 10 * full > 10 * no_series > 0
+    # 5 saved rows x 15000 steps x 3 vehicles: the record alone is 7.8e7 bytes, the saved frame 2e8 more
+    assert 2.5e8 < full < 6e8
     check_memory(cfg, available=None)  # unknown: no refusal
     check_memory(cfg, available=full)
     with pytest.raises(UserError, match=r"evaluate\.chunk_episodes"):

@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 from conftest import run_cli
 
-from uuvgrukf.analysis import estimate as E_  # noqa: N812
+from uuvgrukf.analysis import estimate as E_
 from uuvgrukf.analysis import stats
 from uuvgrukf.config import Config
 from uuvgrukf.schema import METRIC_COLUMNS

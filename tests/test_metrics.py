@@ -1,6 +1,6 @@
 import numpy as np
 
-from uuvgrukf.analysis import metrics as M  # noqa: N812
+from uuvgrukf.analysis import metrics as M
 
 
 def test_settle_time_known_cases():

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from conftest import run_cli
 
-from uuvgrukf.analysis import metrics as M  # noqa: N812
+from uuvgrukf.analysis import metrics as M
 from uuvgrukf.config import Config, EvaluateConfig, GenerateConfig, LeaderMode, ScenarioKind
 from uuvgrukf.kernels.plan import plan_grid
 from uuvgrukf.sim.params import build_params, nominal_episodes

@@ -12,6 +12,7 @@ loop runs in a few long stretches (for the progress bar).
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections import namedtuple
 from collections.abc import Callable, Sequence
@@ -288,8 +289,8 @@ class Prepared:
 
         global _compile_s
         T = self.T
-        args = (self.sim, self.ctrl, self.plant_k, self.plant_a, self.est, self.est_k, self.state, self.inputs, self.acc,
-                self.rec)
+        args = (self.sim, self.ctrl, self.plant_k, self.plant_a, self.est, self.est_k, self.state, self.inputs,
+                self.acc, self.rec)
         if self.hooks:
             stops = list(np.flatnonzero(self.inputs.broadcast)) + [T]
         else:
@@ -305,7 +306,7 @@ class Prepared:
         compile_s = time.perf_counter() - t0
         if _compile_s is None:
             _compile_s = compile_s
-        for a, b in zip(stops[:-1], stops[1:], strict=True):
+        for a, b in itertools.pairwise(stops):
             if self.hooks and self.inputs.broadcast[a]:
                 self.before_broadcast(a)
             kernels_nb.run_steps(a, b, *args)

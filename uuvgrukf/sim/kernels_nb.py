@@ -600,7 +600,7 @@ def push(hist, sample, n):
 def residual_correction(H, slot, corr, since, out):
     """``ResidualFamily._correction`` added to ``out``: c(tau) interpolated between the horizons."""
     j = min(max(since / slot, 1.0), float(H))
-    lo = int(math.floor(j))
+    lo = int(math.floor(j))  # noqa: RUF046 (numba types floor as float on some versions)
     hi = min(lo + 1, H)
     wgt = j - lo
     for q in range(10):
@@ -782,7 +782,7 @@ def accumulate(S, A, b, f, k, e, d, rx, phase):
 
 
 @njit(**JIT)
-def run_row(b, k0, k1, S, C, PK, PA, E, K, X, I, A, R):
+def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
     """Steps [k0, k1) of row b (on row-local copies of its state, written back at the end)."""
     N, F, dt = S.N, S.F, S.dt
     Fm = max(F, 1)
@@ -794,7 +794,7 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, I, A, R):
     imm_x, imm_P, imm_nu, imm_mu = X.imm_x[b].copy(), X.imm_P[b].copy(), X.imm_nu[b].copy(), X.imm_mu[b].copy()
     imm_old, imm_x0, imm_P0 = np.empty_like(imm_x), np.empty_like(imm_x), np.empty_like(imm_P)
     interact = X.interact[b]
-    gru_z, gru_need = I.gru_z[b].copy(), I.gru_need[b].copy()
+    gru_z, gru_need = IN.gru_z[b].copy(), IN.gru_need[b].copy()
     phase_b, base, tv, ts = PA.phase[b], PA.cur_base[b].copy(), PA.tv[b].copy(), PA.ts[b].copy()
     # row-local copies of the small shared parameter arrays: views of shared arrays inside the loop would touch
     # their reference counts from every thread at once
@@ -822,8 +822,8 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, I, A, R):
     tau = np.empty(5)
     pr = S.plan_rows[b]
     r = R.save_idx[b]
-    has_noise = I.noise.shape[0] > 0
-    nf = I.noise.shape[2] if has_noise else 1
+    has_noise = IN.noise.shape[0] > 0
+    nf = IN.noise.shape[2] if has_noise else 1
     has_dk = C.compensate and PK.has_current
     bad_k, bad_what = -1, -1
     for k in range(k0, k1):
@@ -831,13 +831,13 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, I, A, R):
         for j in range(5):
             leader[j] = eta[0, j]
             leader[5 + j] = ed[0, j]
-        bc = I.broadcast[k]
-        m = I.bindex[k]
+        bc = IN.broadcast[k]
+        m = IN.bindex[k]
         for f in range(F):
-            rx = bc and I.received[b, k, f]
+            rx = bc and IN.received[b, k, f]
             if bc:
                 for q in range(10):
-                    packet[q] = leader[q] + I.noise[b, m, f if nf > 1 else 0, q] if has_noise else leader[q]
+                    packet[q] = leader[q] + IN.noise[b, m, f if nf > 1 else 0, q] if has_noise else leader[q]
             out = xhat[f]
             if code == IDEAL:
                 for q in range(10):
@@ -913,7 +913,7 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, I, A, R):
                 dy = xhat[f, 1] - leader[1]
                 dz = xhat[f, 2] - leader[2]
                 d = math.sqrt(dx * dx + dy * dy + dz * dz)
-                accumulate(S, A, b, f, k, e, d, bc and I.received[b, k, f], phase)
+                accumulate(S, A, b, f, k, e, d, bc and IN.received[b, k, f], phase)
             for i in range(N):
                 for j in range(i + 1, N):
                     dx = eta[i, 0] - eta[j, 0]
@@ -950,8 +950,8 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, I, A, R):
 
 
 @njit(parallel=True, **JIT)
-def run_steps(k0, k1, S, C, PK, PA, E, K, X, I, A, R):
+def run_steps(k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
     """Steps [k0, k1) of every row that has not failed (``X.bad[b, 0] < 0``)."""
     for b in prange(X.eta.shape[0]):
         if X.bad[b, 0] < 0:
-            run_row(b, k0, k1, S, C, PK, PA, E, K, X, I, A, R)
+            run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R)
