@@ -497,17 +497,23 @@ def stage_accel(K, pv, phase, base, tv, ts, eta, ed, u, tau, t, dt, out, w, tau_
 
 
 @njit(**JIT)
-def fl_accel_rows(K, pv, phase, base, u, i, t, rk, ie, iv, io):
-    """``plant.acceleration`` (mode FL) of vehicle i into ``rk[io]``, for the stage state (rk[ie], rk[iv]):
-    u_lin + Delta(v, t) + d(eta, t), indexing rows of one scratch array (no views in the hot loop)."""
+def fl_terms(K, phase, t):
+    """The parts of ``plant.acceleration`` (mode FL) that every vehicle of a row shares at time t:
+    sin and cos of the slow term's argument (MATH S2) and the current's factor 1 + eps sin(omega t) (Eq. 3)."""
     arg = K.frequency * t + phase
-    sa, ca = math.sin(arg), math.cos(arg)
+    fac = 1.0 + K.cur_var * math.sin(K.cur_freq * t) if K.has_current else 1.0
+    return math.sin(arg), math.cos(arg), fac
+
+
+@njit(**JIT)
+def fl_accel_rows(K, pv, sa, ca, fac, base, u, i, rk, ie, iv, io):
+    """``plant.acceleration`` (mode FL) of vehicle i into ``rk[i, io]`` for the stage state (rk[i, ie],
+    rk[i, iv]): u_lin + Delta(v, t) + d(eta, t), indexing one scratch array (no views in the hot loop)."""
     for j in range(5):
-        rk[io, j] = u[i, j] + ((sa * pv[SIN, j] + ca * pv[COS, j]) - K.damping * rk[iv, j])
+        rk[i, io, j] = u[i, j] + ((sa * pv[SIN, j] + ca * pv[COS, j]) - K.damping * rk[i, iv, j])
     if K.has_current:
-        fac = 1.0 + K.cur_var * math.sin(K.cur_freq * t)
         vx, vy, vz = fac * base[0], fac * base[1], fac * base[2]
-        th, ps = rk[ie, 3], rk[ie, 4]
+        th, ps = rk[i, ie, 3], rk[i, ie, 4]
         ct, st, cp, sp = math.cos(th), math.sin(th), math.cos(ps), math.sin(ps)
         a = cp * vx + sp * vy
         vb = cp * vy - sp * vx
@@ -515,42 +521,53 @@ def fl_accel_rows(K, pv, phase, base, u, i, t, rk, ie, iv, io):
         wb = st * a + ct * vz
         ub, vb, wb = pv[CUR_GAINS, 0] * ub, pv[CUR_GAINS, 1] * vb, pv[CUR_GAINS, 2] * wb
         a = ct * ub + st * wb
-        rk[io, 0] = rk[io, 0] + (cp * a - sp * vb)
-        rk[io, 1] = rk[io, 1] + (sp * a + cp * vb)
-        rk[io, 2] = rk[io, 2] + (ct * wb - st * ub)
+        rk[i, io, 0] = rk[i, io, 0] + (cp * a - sp * vb)
+        rk[i, io, 1] = rk[i, io, 1] + (sp * a + cp * vb)
+        rk[i, io, 2] = rk[i, io, 2] + (ct * wb - st * ub)
 
 
 @njit(**JIT)
-def fl_advance(K, pv, phase, base, eta, ed, u, i, t, dt, rk):
-    """``plant.plant_step``: RK4 sub-steps of one control period of vehicle i, in place on (eta[i], ed[i]).
-    Rows of ``rk (12, 5)``: 0 k1v, 1 k2x, 2 k2v, 3 k3x, 4 k3v, 5 k4x, 6 k4v, 7 stage eta, 8 eta, 9 eta_dot."""
+def fl_advance(K, pv, phase, base, eta, ed, u, N, t, dt, rk):
+    """``plant.plant_step`` for every vehicle of a row: RK4 sub-steps of one control period, in place on
+    (eta, ed) ``(N, 5)``. Stage by stage over the vehicles, so the shared terms are computed once per stage.
+    Rows of ``rk (N, 10, 5)``: 0 k1v, 1 k2x, 2 k2v, 3 k3x, 4 k3v, 5 k4x, 6 k4v, 7 stage eta, 8 eta, 9 eta_dot."""
     n = K.substeps
     h = dt / n
-    for j in range(5):
-        rk[8, j] = eta[i, j]
-        rk[9, j] = ed[i, j]
+    for i in range(N):
+        for j in range(5):
+            rk[i, 8, j] = eta[i, j]
+            rk[i, 9, j] = ed[i, j]
     for s in range(n):
         ti = t + s * h
-        fl_accel_rows(K, pv, phase, base, u, i, ti, rk, 8, 9, 0)
+        sa, ca, fac = fl_terms(K, phase, ti)
+        for i in range(N):
+            fl_accel_rows(K, pv, sa, ca, fac, base, u, i, rk, 8, 9, 0)
+            for j in range(5):
+                rk[i, 1, j] = rk[i, 9, j] + 0.5 * h * rk[i, 0, j]
+                rk[i, 7, j] = rk[i, 8, j] + 0.5 * h * rk[i, 9, j]
+        sa, ca, fac = fl_terms(K, phase, ti + 0.5 * h)
+        for i in range(N):
+            fl_accel_rows(K, pv, sa, ca, fac, base, u, i, rk, 7, 1, 2)
+            for j in range(5):
+                rk[i, 3, j] = rk[i, 9, j] + 0.5 * h * rk[i, 2, j]
+                rk[i, 7, j] = rk[i, 8, j] + 0.5 * h * rk[i, 1, j]
+        for i in range(N):
+            fl_accel_rows(K, pv, sa, ca, fac, base, u, i, rk, 7, 3, 4)
+            for j in range(5):
+                rk[i, 5, j] = rk[i, 9, j] + h * rk[i, 4, j]
+                rk[i, 7, j] = rk[i, 8, j] + h * rk[i, 3, j]
+        sa, ca, fac = fl_terms(K, phase, ti + h)
+        for i in range(N):
+            fl_accel_rows(K, pv, sa, ca, fac, base, u, i, rk, 7, 5, 6)
+            for j in range(5):
+                e_new = rk[i, 8, j] + (h / 6.0) * (rk[i, 9, j] + 2.0 * rk[i, 1, j] + 2.0 * rk[i, 3, j] + rk[i, 5, j])
+                rk[i, 9, j] = rk[i, 9, j] + (h / 6.0) * (rk[i, 0, j] + 2.0 * rk[i, 2, j] + 2.0 * rk[i, 4, j]
+                                                         + rk[i, 6, j])
+                rk[i, 8, j] = e_new
+    for i in range(N):
         for j in range(5):
-            rk[1, j] = rk[9, j] + 0.5 * h * rk[0, j]
-            rk[7, j] = rk[8, j] + 0.5 * h * rk[9, j]
-        fl_accel_rows(K, pv, phase, base, u, i, ti + 0.5 * h, rk, 7, 1, 2)
-        for j in range(5):
-            rk[3, j] = rk[9, j] + 0.5 * h * rk[2, j]
-            rk[7, j] = rk[8, j] + 0.5 * h * rk[1, j]
-        fl_accel_rows(K, pv, phase, base, u, i, ti + 0.5 * h, rk, 7, 3, 4)
-        for j in range(5):
-            rk[5, j] = rk[9, j] + h * rk[4, j]
-            rk[7, j] = rk[8, j] + h * rk[3, j]
-        fl_accel_rows(K, pv, phase, base, u, i, ti + h, rk, 7, 5, 6)
-        for j in range(5):
-            e_new = rk[8, j] + (h / 6.0) * (rk[9, j] + 2.0 * rk[1, j] + 2.0 * rk[3, j] + rk[5, j])
-            rk[9, j] = rk[9, j] + (h / 6.0) * (rk[0, j] + 2.0 * rk[2, j] + 2.0 * rk[4, j] + rk[6, j])
-            rk[8, j] = e_new
-    for j in range(5):
-        eta[i, j] = rk[8, j]
-        ed[i, j] = rk[9, j]
+            eta[i, j] = rk[i, 8, j]
+            ed[i, j] = rk[i, 9, j]
 
 
 @njit(inline="always", **JIT)
@@ -818,7 +835,8 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
     M1 = np.empty((10, 10))
     tmp = np.empty((4, 10))
     hw = np.empty((5, 5))
-    rk = np.empty((12, 5))
+    rk = np.empty((9, 5))
+    rk3 = np.empty((N, 10, 5))
     tau = np.empty(5)
     pr = S.plan_rows[b]
     r = R.save_idx[b]
@@ -923,22 +941,27 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
                     A.min_sep[b, i] = min(A.min_sep[b, i], dist)
                     A.min_sep[b, j] = min(A.min_sep[b, j], dist)
         step = k + 1 < S.T
+        if PK.mode == 0:  # mode FL: u_lin applied exactly, nothing saturates
+            if step:
+                fl_advance(PK, pv, phase_b, base, eta, ed, u, N, t, dt, rk3)
+            if r >= 0:
+                for i in range(N):
+                    R.saturated[r, k, i] = False
+                    for j in range(5):
+                        R.tau[r, k, i, j] = np.nan
+            continue
         for i in range(N):
-            sat = False
-            if PK.mode == 1:
-                sat = thrust(PK, pv, eta[i], ed[i], u[i], tau_s[i], dt, tau, hw)
-                for j in range(5):
-                    tau_s[i, j] = tau[j]
-            if step and PK.mode == 0:
-                fl_advance(PK, pv, phase_b, base, eta, ed, u, i, t, dt, rk)
-            elif step:
+            sat = thrust(PK, pv, eta[i], ed[i], u[i], tau_s[i], dt, tau, hw)
+            for j in range(5):
+                tau_s[i, j] = tau[j]
+            if step:
                 sat |= advance(PK, pv, phase_b, base, tv[i], ts[i], eta[i], ed[i], u[i], tau_s[i], t, dt, hw, rk)
             if S.metrics and sat:
                 A.sat_n[b, i] += 1
             if r >= 0:
                 R.saturated[r, k, i] = sat
                 for j in range(5):
-                    R.tau[r, k, i, j] = tau_s[i, j] if PK.mode == 1 else np.nan
+                    R.tau[r, k, i, j] = tau_s[i, j]
     # write the row's state back
     X.eta[b], X.eta_dot[b], X.W[b], X.tau[b] = eta, ed, W, tau_s
     X.x[b], X.P[b], X.nu[b], X.since[b], X.count[b] = x, P, nu, since, count
