@@ -16,6 +16,7 @@ import itertools
 import time
 from collections import namedtuple
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -296,22 +297,30 @@ class Prepared:
         else:
             stops = list(range(0, T, max(1, T // 20))) + [T]
         stops = sorted(set(int(s) for s in stops))
-        import numba
-
         from uuvgrukf.runtime import loop_threads
 
-        numba.set_num_threads(min(loop_threads(self.B), numba.config.NUMBA_NUM_THREADS))
+        n = loop_threads(self.B)
+        edges = np.linspace(0, self.B, n + 1).round().astype(int)
+        blocks = [(int(a), int(b)) for a, b in itertools.pairwise(edges) if b > a]
         t0 = time.perf_counter()
-        kernels_nb.run_steps(0, 0, *args)  # an empty range: compiles (or loads from the cache) and returns
+        kernels_nb.run_steps(0, 0, 0, 0, *args)  # an empty range: compiles (or loads from the cache) and returns
         compile_s = time.perf_counter() - t0
         if _compile_s is None:
             _compile_s = compile_s
-        for a, b in itertools.pairwise(stops):
-            if self.hooks and self.inputs.broadcast[a]:
-                self.before_broadcast(a)
-            kernels_nb.run_steps(a, b, *args)
-            if progress is not None:
-                progress(b)
+        pool = ThreadPoolExecutor(len(blocks)) if len(blocks) > 1 else None
+        try:
+            for a, b in itertools.pairwise(stops):
+                if self.hooks and self.inputs.broadcast[a]:
+                    self.before_broadcast(a)
+                if pool is None:
+                    kernels_nb.run_steps(a, b, 0, self.B, *args)
+                else:
+                    list(pool.map(lambda blk, a=a, b=b: kernels_nb.run_steps(a, b, blk[0], blk[1], *args), blocks))
+                if progress is not None:
+                    progress(b)
+        finally:
+            if pool is not None:
+                pool.shutdown()
         return compile_s
 
 

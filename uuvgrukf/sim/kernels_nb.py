@@ -7,7 +7,7 @@ to 1e-12. What differs is only how the work is laid out: the Kalman covariance p
 structure of A = [[I, dt I], [0, I]] (MATH Eq. 43; adding the exact zeros of the dense product changes nothing),
 and the linear solves and the Cholesky factor are written out (LU with partial pivoting, as LAPACK's gesv).
 
-The kernel runs steps [k0, k1) of every row and keeps all of its state in the arrays it is given, so the driver
+The kernel runs steps [k0, k1) of a block of rows and keeps all of its state in the arrays it is given, so the driver
 (:mod:`uuvgrukf.sim.fast`) can stop it at a broadcast instant, let torch predict for every row that needs it
 in one call, and go on. Layout of the namedtuples: see :mod:`uuvgrukf.sim.fast`.
 """
@@ -18,7 +18,7 @@ import math
 from collections import namedtuple
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 # the estimator's parameter arrays (built by uuvgrukf.sim.fast; rebuilt per row from row-local copies)
 Est = namedtuple("Est", "code mode trans Q R_true R_gru mode_trans Qm M")
@@ -972,9 +972,10 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
         X.bad[b, 0], X.bad[b, 1] = bad_k, bad_what
 
 
-@njit(parallel=True, **JIT)
-def run_steps(k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
-    """Steps [k0, k1) of every row that has not failed (``X.bad[b, 0] < 0``)."""
-    for b in prange(X.eta.shape[0]):
+@njit(**JIT)
+def run_steps(k0, k1, b0, b1, S, C, PK, PA, E, K, X, IN, A, R):
+    """Steps [k0, k1) of rows [b0, b1) that have not failed (``X.bad[b, 0] < 0``). Releases the GIL: the driver
+    runs one contiguous block of rows per thread."""
+    for b in range(b0, b1):
         if X.bad[b, 0] < 0:
             run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R)
