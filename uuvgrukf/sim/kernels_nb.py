@@ -340,21 +340,6 @@ def control(C, W, eta, ed, des, dk, has_dk, u, i):
 SIN, COS, NOM_MASS, NOM_LIN, NOM_QUAD, TAU_MAX, RATE_MAX, CUR_GAINS = range(8)
 
 
-@njit(inline="always", **JIT)
-def fl_accel(K, pv, phase, base, eta, v, u, t, out, dtmp):
-    """``plant.acceleration`` (mode FL): u_lin + Delta(v, t) + d(eta, t) for one vehicle."""
-    arg = K.frequency * t + phase
-    sa, ca = math.sin(arg), math.cos(arg)
-    for j in range(5):
-        slow = sa * pv[SIN, j] + ca * pv[COS, j]
-        out[j] = u[j] + (slow - K.damping * v[j])
-    if K.has_current:
-        fac = 1.0 + K.cur_var * math.sin(K.cur_freq * t)
-        current_disturbance(fac, base, pv[CUR_GAINS], eta[3], eta[4], dtmp)
-        for j in range(5):
-            out[j] = out[j] + dtmp[j]
-
-
 @njit(**JIT)
 def hydro_forces(m11, m22, m33, lin, quad, rest, nw, munk, st, ct, nu, out):
     """``hydro.hydro_forces``: C(nu) nu + D(nu) nu + g(eta) for one vehicle."""
@@ -482,12 +467,9 @@ def hydro_accel(K, pv, phase, base, tv, ts, eta, ed, tau, t, out, w):
             out[j] = out[j] + ((sa * pv[SIN, j] + ca * pv[COS, j]) - K.damping * ed[j])
 
 
-@njit(inline="always", **JIT)
+@njit(**JIT)
 def stage_accel(K, pv, phase, base, tv, ts, eta, ed, u, tau, t, dt, out, w, tau_i):
-    """One RK4 stage's acceleration of a vehicle: mode FL, or mode NL with tau held or re-evaluated."""
-    if K.mode == 0:
-        fl_accel(K, pv, phase, base, eta, ed, u, t, out, w[0])
-        return False
+    """One RK4 stage's acceleration of a vehicle in mode NL, with tau held or the law re-evaluated."""
     if K.hold_tau:
         hydro_accel(K, pv, phase, base, tv, ts, eta, ed, tau, t, out, w)
         return False
@@ -570,9 +552,9 @@ def fl_advance(K, pv, phase, base, eta, ed, u, N, t, dt, rk):
             ed[i, j] = rk[i, 9, j]
 
 
-@njit(inline="always", **JIT)
+@njit(**JIT)
 def advance(K, pv, phase, base, tv, ts, eta, ed, u, tau, t, dt, w, rk):
-    """``plant.plant_step`` / ``hydro.hydro_step``: RK4 sub-steps of one control period, in place on (eta, ed);
+    """``hydro.hydro_step`` (mode NL): RK4 sub-steps of one control period, in place on (eta, ed);
     returns whether a re-evaluated stage was limited."""
     n = K.substeps
     h = dt / n
@@ -624,7 +606,7 @@ def residual_correction(H, slot, corr, since, out):
         out[q] = out[q] + ((1.0 - wgt) * corr[lo - 1, q] + wgt * corr[hi - 1, q])
 
 
-@njit(inline="always", **JIT)
+@njit(**JIT)
 def imm_step(EL, K, xm, Pm, num, mu, oldx, x0, P0, since, interact, k, rx, packet, out, w, wm, M1, tmp):
     """``IMM.step`` for one follower (mode arrays ``(n, ...)``); writes X_hat into ``out``; returns since."""
     n = K.n_modes
