@@ -12,11 +12,15 @@ loop runs in a few long stretches (for the progress bar).
 
 from __future__ import annotations
 
+import contextlib
 import itertools
+import logging
+import pickle
 import time
 from collections import namedtuple
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import numpy as np
 
@@ -45,6 +49,7 @@ Acc = namedtuple("Acc", "last_out max_after sumsq jit_max jit_sumsq prev_e d_sum
                         "min_sep sat_n")
 Rec = namedtuple("Rec", "save_idx eta eta_dot eta_d eta_dot_d u_lin tau saturated hat extra")
 
+log = logging.getLogger("uuvgrukf")
 SWITCH_CODES = {"sat": 0, "tanh": 1, "sign": 2}
 TRANSITION_CODES = {"kinematic": 0, "cv": 1}
 _compile_s: float | None = None  # the first call's compile (or cache load) time in this process
@@ -303,7 +308,7 @@ class Prepared:
         edges = np.linspace(0, self.B, n + 1).round().astype(int)
         blocks = [(int(a), int(b)) for a, b in itertools.pairwise(edges) if b > a]
         t0 = time.perf_counter()
-        kernels_nb.run_steps(0, 0, 0, 0, *args)  # an empty range: compiles (or loads from the cache) and returns
+        _compile(kernels_nb, args)
         compile_s = time.perf_counter() - t0
         if _compile_s is None:
             _compile_s = compile_s
@@ -322,6 +327,24 @@ class Prepared:
             if pool is not None:
                 pool.shutdown()
         return compile_s
+
+
+def _compile(kernels_nb, args) -> None:
+    """Compile the kernel, or load it from numba's cache. A cache written by another version of this package can
+    fail to load (its index names types that no longer exist); it is then removed and the kernel compiled afresh."""
+    try:
+        kernels_nb.run_steps(0, 0, 0, 0, *args)  # an empty range: compiles (or loads) and returns
+    except (AttributeError, ImportError, EOFError, pickle.UnpicklingError) as exc:
+        cache_dir = Path(kernels_nb.run_steps._cache._cache_path)
+        stale = list(cache_dir.glob("kernels_nb.*.nb[ic]"))
+        log.warning("numba cache in %s could not be read (%s); recompiling", cache_dir, exc)
+        for f in stale:
+            with contextlib.suppress(OSError):
+                f.unlink()
+        for fn in vars(kernels_nb).values():
+            if hasattr(fn, "_cache") and hasattr(fn, "_cache_hits"):
+                fn._cache.flush()
+        kernels_nb.run_steps(0, 0, 0, 0, *args)
 
 
 def compile_seconds() -> float | None:
