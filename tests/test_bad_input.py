@@ -42,9 +42,12 @@ def test_memory_estimate_follows_the_saved_episodes():
     full = memory_needed(cfg)  # one saved episode per estimator; every other row streams its metrics
     every = memory_needed(Config(evaluate=EvaluateConfig(save_timeseries=20)))
     no_series = memory_needed(Config(evaluate=EvaluateConfig(save_timeseries=0)))
-    assert every > 10 * full > 10 * no_series > 0
-    # 5 saved rows x 15000 steps x 3 vehicles: the record alone is 7.8e7 bytes, the saved frame 2e8 more
-    assert 2.5e8 < full < 6e8
+    assert every > 8 * full and full > 2 * no_series > 0
+    # 5 saved rows x 15000 steps x 3 vehicles: the record alone is 7.8e7 bytes, one written block 4.7e7 more
+    assert 1.2e8 < full < 4e8
+    # ten times the episodes, in chunks of the default size: no records for the ones not saved
+    more = memory_needed(Config(evaluate=EvaluateConfig(episodes=200, chunk_episodes=20)))
+    assert abs(more - full) < 0.1 * full
     check_memory(cfg, available=None)  # unknown: no refusal
     check_memory(cfg, available=full)
     with pytest.raises(UserError, match=r"evaluate\.chunk_episodes"):

@@ -176,9 +176,14 @@ def build_params(cfg: Config, episodes: Episodes, with_followers: bool = True, r
     c, cur, pl, s = cfg.controller, cfg.current, cfg.plant, cfg.scenario
     n_episodes = episodes.size
     plans = episodes.plan_list()
-    grid = plan_grid(plans, np.arange(s.n_steps) * s.dt, s.pitch_on_path)
-    rows = np.tile(np.arange(episodes.size), repeat)
-    speed = np.array([p.speed for p in plans])[rows]
+    # identical plans (every nominal episode) share one row of the grid: its memory grows with the distinct plans
+    keys = [_plan_key(p) for p in plans]
+    first = {k: i for i, k in reversed(list(enumerate(keys)))}
+    distinct = sorted(set(first.values()))
+    index = {i: j for j, i in enumerate(distinct)}
+    grid = plan_grid([plans[i] for i in distinct], np.arange(s.n_steps) * s.dt, s.pitch_on_path)
+    rows = np.tile(np.array([index[first[k]] for k in keys], dtype=np.int64), repeat)
+    speed = np.tile(np.array([p.speed for p in plans]), repeat)
     episodes = episodes.tile(repeat) if repeat != 1 else episodes
     current = None
     if cur.enabled:
@@ -209,6 +214,13 @@ def build_params(cfg: Config, episodes: Episodes, with_followers: bool = True, r
         dt=s.dt, n_steps=s.n_steps, plan=grid, plan_rows=rows, speed=speed, plant=plant, controller=controller,
         offsets=offsets, compensate_current=c.compensate_current,
     )
+
+
+def _plan_key(p: EpisodePlan) -> tuple:
+    """Everything that defines a plan's grid, hashable."""
+    sched = tuple(tuple(np.asarray(a, float).tolist())
+                  for sc in (p.yaw, p.dive) for a in (sc.times, sc.values, sc.ramps))
+    return (float(p.speed), float(p.x0), float(p.y0), float(p.z0), float(p.psi0), *sched)
 
 
 def initial_state(cfg: Config, params: SimParams) -> tuple[np.ndarray, np.ndarray]:

@@ -73,19 +73,20 @@ def draw_channel(cfg: Config, n_episodes: int, n_followers: int) -> tuple[np.nda
 
 def memory_needed(cfg: Config) -> int:
     """Bytes evaluate allocates at its peak: the inputs of the largest chunk (loss masks, noise, plan grid), the
-    record of the saved episodes only (every other row's metrics stream, DESIGN §9 / issue 13) and the saved time
-    series (every time-series column plus the imm's mode probabilities, 8 bytes each, held as a DataFrame and once
-    more while Parquet encodes it)."""
+    record of the saved episodes only (every other row's metrics stream, DESIGN §9 / issue 13) and one block of the
+    saved time series (every time-series column plus the imm's mode probabilities, 8 bytes each, held as a table
+    and once more while Parquet encodes it; the blocks are written one at a time)."""
     ev, s, ch = cfg.evaluate, cfg.scenario, cfg.channel
     S, T = len(ev.estimators), s.n_steps
     N = cfg.formation.n_followers + 1
     chunk = min(ev.chunk_episodes or ev.episodes, ev.episodes)
-    rows, saved_rows = S * chunk, S * min(ev.save_timeseries, chunk)
+    rows = S * chunk
     packets = T // max(1, round(ch.broadcast_period_s / s.dt)) + 1
     inputs = rows * T * (N - 1) + (rows * packets * 10 * 8 if ch.noise is not None else 0) + chunk * T * 17 * 8
     columns = len(TIMESERIES_COLUMNS) + len(cfg.kalman.imm_models)
-    saved = S * min(ev.save_timeseries, ev.episodes) * N * T * columns * 8 * 2
-    return record_bytes(saved_rows, T, N) + inputs + saved
+    block = N * T * columns * 8 * 2  # one (estimator, episode) block of the time series, as a table and encoded
+    saved_rows = S * min(ev.save_timeseries, ev.episodes)  # kept over every chunk until they are written
+    return record_bytes(saved_rows, T, N) + inputs + (block if saved_rows else 0)
 
 
 def check_memory(cfg: Config, available: int | None) -> None:
@@ -275,11 +276,13 @@ def metrics_table(cfg: Config, rec: Record, names: list[str], E: int, first: int
     return pd.DataFrame(cols)
 
 
-def timeseries_table(rec: Record, names: list[str], E: int, n_save: int, first: int = 0) -> pd.DataFrame:
+def timeseries_table(rec: Record, names: list[str], E: int, n_save: int, first: int = 0,
+                     batch_rows: np.ndarray | None = None) -> pd.DataFrame:
     """Long format, one row per (episode, estimator, vehicle, step) for the first ``n_save`` episodes of the
-    record (numbered from ``first``)."""
+    record (numbered from ``first``), or for the batch rows ``batch_rows`` (row ``s * E + e``)."""
     n_save = min(n_save, E)
-    batch_rows = np.array([s * E + e for s in range(len(names)) for e in range(n_save)], dtype=int)
+    if batch_rows is None:
+        batch_rows = np.array([s * E + e for s in range(len(names)) for e in range(n_save)], dtype=int)
     if batch_rows.size == 0:
         return pd.DataFrame({c: [] for c in ("episode", "estimator", "vehicle", "t")})
     # positions of those rows in the record (which holds the saved rows only, in ``rec.rows`` order)
@@ -340,7 +343,7 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
     predictor = load_predictor_for(cfg) if any(n in GRU_ESTIMATORS for n in ev.estimators) else None
     ood = training_coverage(cfg, predictor)
     chunk = ev.chunk_episodes or ev.episodes
-    tables, series, leader_saturated = [], [], []
+    tables, saved, leader_saturated = [], [], []
     rollout_s = compile_s = 0.0
     backend = None
     for first in range(0, ev.episodes, chunk):
@@ -353,15 +356,11 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
         backend = rec.backend
         tables.append(metrics_table(cfg, rec, names, n, first))
         leader_saturated.append(rec.metrics["saturated_fraction"][:n, 0])  # the same in every row
-        if first == 0 or first < ev.save_timeseries:
-            series.append(timeseries_table(rec, names, n, ev.save_timeseries - first, first))
+        if first < ev.save_timeseries:
+            saved.append((first, n, rec))  # the record holds the saved rows only
         del rec
     table = pd.concat(tables, ignore_index=True)
     table = table.sort_values(["estimator", "episode", "vehicle", "quantity"], kind="stable", ignore_index=True)
-    timeseries = series[0]
-    if len(series) > 1:  # chunks hold (estimator, episode) blocks: restore the one-batch order
-        timeseries = pd.concat(series, ignore_index=True).sort_values(
-            ["estimator", "episode", "vehicle", "t"], kind="stable", ignore_index=True)
     summary = {
         "schema_version": RUN_SCHEMA_VERSION, "kind": RUN_KIND, "version": __version__, "seed": cfg.seed,
         "episodes": ev.episodes, "estimators": names, "steps": cfg.scenario.n_steps, "dt": cfg.scenario.dt,
@@ -382,13 +381,38 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
     summary["wall_s"] = summary["timing"]["wall_s"] = time.perf_counter() - start
     out = Path(out_dir)
     _write_outputs(out, {
-        "timeseries.parquet": lambda p: timeseries.to_parquet(p, index=False),
+        "timeseries.parquet": lambda p: write_timeseries(p, saved, names, ev.save_timeseries),
         "metrics.parquet": lambda p: table.to_parquet(p, index=False),
         "config.yaml": lambda p: p.write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False)),
         "summary.json": lambda p: p.write_text(_json(_with_peak(summary))),
     })
     log.info("evaluate: wrote %s in %.1f s", out, summary["wall_s"])
     return summary
+
+
+def write_timeseries(path: Path, saved: list[tuple[int, int, Record]], names: list[str], n_save: int) -> None:
+    """``timeseries.parquet`` in the one-batch order (estimator, episode, vehicle, t), one row group per
+    (estimator, episode) block, so that only one block's table is in memory at a time. ``saved``: (first episode,
+    episodes, record) per chunk."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    writer = None
+    try:
+        for s in range(len(names)):
+            for first, n, rec in saved:
+                for e in range(min(n_save - first, n)):
+                    block = timeseries_table(rec, names, n, n_save - first, first, batch_rows=np.array([s * n + e]))
+                    t = pa.Table.from_pandas(block, preserve_index=False)
+                    if writer is None:
+                        writer = pq.ParquetWriter(path, t.schema)
+                    writer.write_table(t)
+                    del block, t
+        if writer is None:  # nothing saved: an empty table with the key columns
+            pd.DataFrame({c: [] for c in ("episode", "estimator", "vehicle", "t")}).to_parquet(path, index=False)
+    finally:
+        if writer is not None:
+            writer.close()
 
 
 def _with_peak(summary: dict) -> dict:
