@@ -737,47 +737,49 @@ def kalman_step(EL, K, code, mode, x, P, nu, since, count, hist, flags, corr, pr
 # ---------------------------------------------------------------- the loop
 
 @njit(inline="always", **JIT)
-def accumulate(S, A, b, f, k, e, d, rx, phase):
-    """``stream.update`` for one follower (same order of operations)."""
-    band = S.band
+def accumulate(S, last_out, max_after, sumsq, jit_max, jit_sumsq, prev_e, d_sumsq, d_max, bp_sum, bp_max, bp_n,
+               prev_d, last_rx, ph_pos_sumsq, ph_pos_max, ph_est_sumsq, ph_est_max, ph_n, age_sumsq, age_n, band,
+               age_edges, b, f, k, e, d, rx, phase):
+    """``stream.update`` for one follower (same order of operations). The accumulator arrays come as arguments,
+    taken out of their tuple once per stretch: no attribute lookups (and reference counts) in the loop."""
     for q in range(10):
         if abs(e[q]) > band[b, q]:
-            A.last_out[b, f, q] = k
+            last_out[b, f, q] = k
     if rx:
-        A.last_rx[b, f] = k
+        last_rx[b, f] = k
     if k >= S.first_after:
         for q in range(10):
             ae = abs(e[q])
-            A.max_after[b, f, q] = max(A.max_after[b, f, q], ae)
-            A.sumsq[b, f, q] += e[q] * e[q]
+            max_after[b, f, q] = max(max_after[b, f, q], ae)
+            sumsq[b, f, q] += e[q] * e[q]
             if k >= 1 and k - 1 >= S.first_after:
-                dd = e[q] - A.prev_e[b, f, q]
-                A.jit_max[b, f, q] = max(A.jit_max[b, f, q], abs(dd))
-                A.jit_sumsq[b, f, q] += dd * dd
-        A.d_sumsq[b, f] += d * d
-        A.d_max[b, f] = max(A.d_max[b, f], d)
+                dd = e[q] - prev_e[b, f, q]
+                jit_max[b, f, q] = max(jit_max[b, f, q], abs(dd))
+                jit_sumsq[b, f, q] += dd * dd
+        d_sumsq[b, f] += d * d
+        d_max[b, f] = max(d_max[b, f], d)
         pos = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
         pos_abs = max(max(abs(e[0]), abs(e[1])), abs(e[2]))
         p = 1 if phase else 0
-        A.ph_pos_sumsq[b, f, p] += pos * pos
-        A.ph_est_sumsq[b, f, p] += d * d
-        A.ph_pos_max[b, f, p] = max(A.ph_pos_max[b, f, p], pos_abs)
-        A.ph_est_max[b, f, p] = max(A.ph_est_max[b, f, p], d)
-        A.ph_n[b, f, p] += 1
-        age = k * S.dt - A.last_rx[b, f] * S.dt + S.tol
+        ph_pos_sumsq[b, f, p] += pos * pos
+        ph_est_sumsq[b, f, p] += d * d
+        ph_pos_max[b, f, p] = max(ph_pos_max[b, f, p], pos_abs)
+        ph_est_max[b, f, p] = max(ph_est_max[b, f, p], d)
+        ph_n[b, f, p] += 1
+        age = k * S.dt - last_rx[b, f] * S.dt + S.tol
         nb = -1
-        for i in range(S.age_edges.shape[0]):
-            if S.age_edges[i] <= age:
+        for i in range(age_edges.shape[0]):
+            if age_edges[i] <= age:
                 nb += 1
-        A.age_sumsq[b, f, nb] += d * d
-        A.age_n[b, f, nb] += 1
+        age_sumsq[b, f, nb] += d * d
+        age_n[b, f, nb] += 1
     if k >= 1 and k - 1 >= S.first_after and rx:
-        A.bp_sum[b, f] += A.prev_d[b, f]
-        A.bp_max[b, f] = max(A.bp_max[b, f], A.prev_d[b, f])
-        A.bp_n[b, f] += 1
+        bp_sum[b, f] += prev_d[b, f]
+        bp_max[b, f] = max(bp_max[b, f], prev_d[b, f])
+        bp_n[b, f] += 1
     for q in range(10):
-        A.prev_e[b, f, q] = e[q]
-    A.prev_d[b, f] = d
+        prev_e[b, f, q] = e[q]
+    prev_d[b, f] = d
 
 
 @njit(**JIT)
@@ -822,6 +824,17 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
     tau = np.empty(5)
     pr = S.plan_rows[b]
     r = R.save_idx[b]
+    # arrays read or written in the loop, taken out of their tuples once
+    plan_eta, plan_dot, plan_ddot, s_phase, band, age_edges = (S.plan_eta, S.plan_dot, S.plan_ddot, S.phase,
+                                                               S.band, S.age_edges)
+    received, noise, broadcast, bindex = IN.received, IN.noise, IN.broadcast, IN.bindex
+    r_eta, r_eta_dot, r_eta_d, r_eta_dot_d, r_u, r_tau, r_sat, r_hat, r_extra = (
+        R.eta, R.eta_dot, R.eta_d, R.eta_dot_d, R.u_lin, R.tau, R.saturated, R.hat, R.extra)
+    (last_out, max_after, sumsq, jit_max, jit_sumsq, prev_e, d_sumsq, d_max, bp_sum, bp_max, bp_n, prev_d, last_rx,
+     ph_pos_sumsq, ph_pos_max, ph_est_sumsq, ph_est_max, ph_n, age_sumsq, age_n) = (A.last_out, A.max_after, A.sumsq,
+     A.jit_max, A.jit_sumsq, A.prev_e, A.d_sumsq, A.d_max, A.bp_sum, A.bp_max, A.bp_n, A.prev_d, A.last_rx,
+     A.ph_pos_sumsq, A.ph_pos_max, A.ph_est_sumsq, A.ph_est_max, A.ph_n, A.age_sumsq, A.age_n)
+    min_sep, sat_n = A.min_sep, A.sat_n
     has_noise = IN.noise.shape[0] > 0
     nf = IN.noise.shape[2] if has_noise else 1
     has_dk = C.compensate and PK.has_current
@@ -831,13 +844,13 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
         for j in range(5):
             leader[j] = eta[0, j]
             leader[5 + j] = ed[0, j]
-        bc = IN.broadcast[k]
-        m = IN.bindex[k]
+        bc = broadcast[k]
+        m = bindex[k]
         for f in range(F):
-            rx = bc and IN.received[b, k, f]
+            rx = bc and received[b, k, f]
             if bc:
                 for q in range(10):
-                    packet[q] = leader[q] + IN.noise[b, m, f if nf > 1 else 0, q] if has_noise else leader[q]
+                    packet[q] = leader[q] + noise[b, m, f if nf > 1 else 0, q] if has_noise else leader[q]
             out = xhat[f]
             if code == IDEAL:
                 for q in range(10):
@@ -853,16 +866,16 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
                                     imm_P0[f], since[f], interact, k, rx, packet, out, w, wm, M1, tmp)
                 if r >= 0:
                     for jj in range(K.n_modes):
-                        R.extra[r, k, f, jj] = imm_mu[f, jj]
+                        r_extra[r, k, f, jj] = imm_mu[f, jj]
             else:
                 since[f], count[f] = kalman_step(EL, K, code, mode, x[f], P[f], nu[f], since[f], count[f], hist[f],
                                                  flags[f], corr[f], predicted[f], gru_need[f] and bc, gru_z[f], k,
                                                  bc, rx, packet, out, w, wm, M1, tmp)
         interact = bc
         for j in range(5):
-            des[0, 0, j] = S.plan_eta[pr, k, j]
-            des[1, 0, j] = S.plan_dot[pr, k, j]
-            des[2, 0, j] = S.plan_ddot[pr, k, j]
+            des[0, 0, j] = plan_eta[pr, k, j]
+            des[1, 0, j] = plan_dot[pr, k, j]
+            des[2, 0, j] = plan_ddot[pr, k, j]
             acc5[j] = des[2, 0, j]
         for f in range(F):
             off = offsets[f]
@@ -880,18 +893,18 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
         if r >= 0:
             for i in range(N):
                 for j in range(5):
-                    R.eta[r, k, i, j] = eta[i, j]
-                    R.eta_dot[r, k, i, j] = ed[i, j]
-                    R.u_lin[r, k, i, j] = u[i, j]
+                    r_eta[r, k, i, j] = eta[i, j]
+                    r_eta_dot[r, k, i, j] = ed[i, j]
+                    r_u[r, k, i, j] = u[i, j]
                     if i == 0:
-                        R.eta_d[r, k, 0, j] = des[0, 0, j]
-                        R.eta_dot_d[r, k, 0, j] = des[1, 0, j]
+                        r_eta_d[r, k, 0, j] = des[0, 0, j]
+                        r_eta_dot_d[r, k, 0, j] = des[1, 0, j]
                     else:
-                        R.eta_d[r, k, i, j] = tru[0, i - 1, j]
-                        R.eta_dot_d[r, k, i, j] = tru[1, i - 1, j]
+                        r_eta_d[r, k, i, j] = tru[0, i - 1, j]
+                        r_eta_dot_d[r, k, i, j] = tru[1, i - 1, j]
             for f in range(F):
                 for q in range(10):
-                    R.hat[r, k, f, q] = xhat[f, q]
+                    r_hat[r, k, f, q] = xhat[f, q]
         if bad_what < 0:
             for f in range(F):
                 for q in range(10):
@@ -902,7 +915,7 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
             break
         # streaming metrics on the states at t_k (before the plant moves)
         if S.metrics:
-            phase = S.phase[pr, k]
+            phase = s_phase[pr, k]
             for f in range(F):
                 for j in range(5):
                     e[j] = eta[f + 1, j] - tru[0, f, j]
@@ -913,24 +926,27 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
                 dy = xhat[f, 1] - leader[1]
                 dz = xhat[f, 2] - leader[2]
                 d = math.sqrt(dx * dx + dy * dy + dz * dz)
-                accumulate(S, A, b, f, k, e, d, bc and IN.received[b, k, f], phase)
+                accumulate(S, last_out, max_after, sumsq, jit_max, jit_sumsq, prev_e, d_sumsq, d_max, bp_sum, bp_max,
+                           bp_n, prev_d, last_rx, ph_pos_sumsq, ph_pos_max, ph_est_sumsq, ph_est_max, ph_n, age_sumsq,
+                           age_n, band, age_edges, b, f, k, e, d,
+                           bc and received[b, k, f], phase)
             for i in range(N):
                 for j in range(i + 1, N):
                     dx = eta[i, 0] - eta[j, 0]
                     dy = eta[i, 1] - eta[j, 1]
                     dz = eta[i, 2] - eta[j, 2]
                     dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-                    A.min_sep[b, i] = min(A.min_sep[b, i], dist)
-                    A.min_sep[b, j] = min(A.min_sep[b, j], dist)
+                    min_sep[b, i] = min(min_sep[b, i], dist)
+                    min_sep[b, j] = min(min_sep[b, j], dist)
         step = k + 1 < S.T
         if PK.mode == 0:  # mode FL: u_lin applied exactly, nothing saturates
             if step:
                 fl_advance(PK, pv, phase_b, base, eta, ed, u, N, t, dt, rk3)
             if r >= 0:
                 for i in range(N):
-                    R.saturated[r, k, i] = False
+                    r_sat[r, k, i] = False
                     for j in range(5):
-                        R.tau[r, k, i, j] = np.nan
+                        r_tau[r, k, i, j] = np.nan
             continue
         for i in range(N):
             sat = thrust(PK, pv, eta[i], ed[i], u[i], tau_s[i], dt, tau, hw)
@@ -939,11 +955,11 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
             if step:
                 sat |= advance(PK, pv, phase_b, base, tv[i], ts[i], eta[i], ed[i], u[i], tau_s[i], t, dt, hw, rk)
             if S.metrics and sat:
-                A.sat_n[b, i] += 1
+                sat_n[b, i] += 1
             if r >= 0:
-                R.saturated[r, k, i] = sat
+                r_sat[r, k, i] = sat
                 for j in range(5):
-                    R.tau[r, k, i, j] = tau_s[i, j]
+                    r_tau[r, k, i, j] = tau_s[i, j]
     # write the row's state back
     X.eta[b], X.eta_dot[b], X.W[b], X.tau[b] = eta, ed, W, tau_s
     X.x[b], X.P[b], X.nu[b], X.since[b], X.count[b] = x, P, nu, since, count
