@@ -64,6 +64,10 @@ def test_pipeline_outputs(pipeline):
     assert not list(run.glob(".*.partial"))
     summary = json.loads((run / "summary.json").read_text())
     assert summary["estimators"] == ["ideal", "hold", "kf", "gru", "gru_kf"] and summary["episodes"] == 2
+    # the compiled loop ran (the default backend), and said how long it took and how much memory it needed
+    timing = summary["timing"]
+    assert summary["backend"] == "numba" and summary["peak_rss_mb"] > 50
+    assert 0 < timing["rollout_s"] < timing["wall_s"] == summary["wall_s"] and timing["compile_s"] >= 0
     m = pd.read_parquet(run / "metrics.parquet")
     assert {"episode", "estimator", "vehicle", "quantity", *METRICS, *FOLLOWER_METRICS} <= set(m.columns)
     assert len(m) == 2 * 5 * 2 * 10 and set(m["vehicle"]) == {1, 2}
