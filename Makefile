@@ -33,7 +33,7 @@ test-slow: $(STAMP) ## only the slow checks: full 1500 s scenarios, submitit
 lint: $(STAMP) ## ruff
 	$(BIN)/ruff check uuvgrukf tests benchmarks
 
-bench: $(STAMP) ## benchmarks: batched vs one-episode throughput, KF backends, training, pipeline
+bench: $(STAMP) ## numba vs numpy side by side: throughput, KF per step, compile, default evaluate, training
 	$(BIN)/python benchmarks/bench.py $(ARGS)
 
 demo: $(STAMP) ## the whole pipeline on defaults: generate -> train -> evaluate -> report
