@@ -65,10 +65,41 @@ def after_mask(T: int, dt: float, t0_s: float) -> np.ndarray:
     return np.arange(T) * dt >= t0_s - TOL
 
 
+WIDTH = {"q": 10, "f": 1, "p": N_PHASE, "a": N_AGE}
+
+
+def layout() -> dict[str, tuple[str, int, int]]:
+    """Where each per-follower field lives: name -> (block "f" float64 or "i" int64, first slot, width) on the
+    last axis of the two blocks ``(B, F, slots)`` (one array per dtype, so the compiled loop takes two arrays,
+    not twenty); the per-vehicle fields (kind "v") are arrays of their own."""
+    out, used = {}, {"f": 0, "i": 0}
+    for name, (kind, dtype, _) in FIELDS.items():
+        if kind == "v":
+            continue
+        block = "i" if dtype is np.int64 else "f"
+        out[name] = (block, used[block], WIDTH[kind])
+        used[block] += WIDTH[kind]
+    return out
+
+
+LAYOUT = layout()
+SLOTS = {b: sum(w for blk, _, w in LAYOUT.values() if blk == b) for b in ("f", "i")}
+
+
 def new(B: int, F: int, N: int) -> dict[str, np.ndarray]:
-    """Fresh accumulators, every array of :data:`FIELDS` at its initial value."""
-    shapes = {"q": (B, F, 10), "f": (B, F), "p": (B, F, N_PHASE), "a": (B, F, N_AGE), "v": (B, N)}
-    return {name: np.full(shapes[kind], init, dtype=dtype) for name, (kind, dtype, init) in FIELDS.items()}
+    """Fresh accumulators, every array of :data:`FIELDS` at its initial value: views into the two blocks
+    ``acc["_f"]``, ``acc["_i"]`` (see :func:`layout`), and the per-vehicle arrays."""
+    blocks = {"f": np.zeros((B, F, SLOTS["f"])), "i": np.zeros((B, F, SLOTS["i"]), dtype=np.int64)}
+    acc: dict[str, np.ndarray] = {"_f": blocks["f"], "_i": blocks["i"]}
+    for name, (kind, dtype, init) in FIELDS.items():
+        if kind == "v":
+            acc[name] = np.full((B, N), init, dtype=dtype)
+            continue
+        block, start, width = LAYOUT[name]
+        view = blocks[block][..., start] if kind == "f" else blocks[block][..., start:start + width]
+        view[...] = init
+        acc[name] = view
+    return acc
 
 
 def age_bin(age: np.ndarray) -> np.ndarray:

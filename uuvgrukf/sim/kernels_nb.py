@@ -736,50 +736,59 @@ def kalman_step(EL, K, code, mode, x, P, nu, since, count, hist, flags, corr, pr
 
 # ---------------------------------------------------------------- the loop
 
+# the accumulator fields in the order of the slot offsets ``offs`` the driver passes (uuvgrukf.analysis.stream.LAYOUT)
+ACC_ORDER = ("last_out", "max_after", "sumsq", "jit_max", "jit_sumsq", "prev_e", "d_sumsq", "d_max", "bp_sum",
+             "bp_max", "bp_n", "prev_d", "last_rx", "ph_pos_sumsq", "ph_pos_max", "ph_est_sumsq", "ph_est_max", "ph_n",
+             "age_sumsq", "age_n")
+
+
 @njit(inline="always", **JIT)
-def accumulate(S, last_out, max_after, sumsq, jit_max, jit_sumsq, prev_e, d_sumsq, d_max, bp_sum, bp_max, bp_n,
-               prev_d, last_rx, ph_pos_sumsq, ph_pos_max, ph_est_sumsq, ph_est_max, ph_n, age_sumsq, age_n, band,
-               age_edges, b, f, k, e, d, rx, phase):
-    """``stream.update`` for one follower (same order of operations). The accumulator arrays come as arguments,
-    taken out of their tuple once per stretch: no attribute lookups (and reference counts) in the loop."""
+def accumulate(af, ai, offs, band, age_edges, first_after, dt, tol, b, f, k, e, d, rx, phase):
+    """``stream.update`` for one follower (same order of operations), on the two accumulator blocks ``af``
+    (float64) and ``ai`` (int64) ``(B, F, slots)``; ``offs`` gives each field's first slot (``ACC_ORDER``). Two
+    array arguments, not twenty: every array an inlined call takes costs reference counting on each call."""
+    o_lo, o_ma, o_ss, o_jm, o_js, o_pe = offs[0], offs[1], offs[2], offs[3], offs[4], offs[5]
+    o_ds, o_dm, o_bs, o_bm, o_bn, o_pd, o_rx = offs[6], offs[7], offs[8], offs[9], offs[10], offs[11], offs[12]
+    o_pps, o_ppm, o_pes, o_pem, o_pn, o_as, o_an = (offs[13], offs[14], offs[15], offs[16], offs[17], offs[18],
+                                                    offs[19])
     for q in range(10):
         if abs(e[q]) > band[b, q]:
-            last_out[b, f, q] = k
+            ai[b, f, o_lo + q] = k
     if rx:
-        last_rx[b, f] = k
-    if k >= S.first_after:
+        ai[b, f, o_rx] = k
+    if k >= first_after:
         for q in range(10):
             ae = abs(e[q])
-            max_after[b, f, q] = max(max_after[b, f, q], ae)
-            sumsq[b, f, q] += e[q] * e[q]
-            if k >= 1 and k - 1 >= S.first_after:
-                dd = e[q] - prev_e[b, f, q]
-                jit_max[b, f, q] = max(jit_max[b, f, q], abs(dd))
-                jit_sumsq[b, f, q] += dd * dd
-        d_sumsq[b, f] += d * d
-        d_max[b, f] = max(d_max[b, f], d)
+            af[b, f, o_ma + q] = max(af[b, f, o_ma + q], ae)
+            af[b, f, o_ss + q] += e[q] * e[q]
+            if k >= 1 and k - 1 >= first_after:
+                dd = e[q] - af[b, f, o_pe + q]
+                af[b, f, o_jm + q] = max(af[b, f, o_jm + q], abs(dd))
+                af[b, f, o_js + q] += dd * dd
+        af[b, f, o_ds] += d * d
+        af[b, f, o_dm] = max(af[b, f, o_dm], d)
         pos = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
         pos_abs = max(max(abs(e[0]), abs(e[1])), abs(e[2]))
         p = 1 if phase else 0
-        ph_pos_sumsq[b, f, p] += pos * pos
-        ph_est_sumsq[b, f, p] += d * d
-        ph_pos_max[b, f, p] = max(ph_pos_max[b, f, p], pos_abs)
-        ph_est_max[b, f, p] = max(ph_est_max[b, f, p], d)
-        ph_n[b, f, p] += 1
-        age = k * S.dt - last_rx[b, f] * S.dt + S.tol
+        af[b, f, o_pps + p] += pos * pos
+        af[b, f, o_pes + p] += d * d
+        af[b, f, o_ppm + p] = max(af[b, f, o_ppm + p], pos_abs)
+        af[b, f, o_pem + p] = max(af[b, f, o_pem + p], d)
+        ai[b, f, o_pn + p] += 1
+        age = k * dt - ai[b, f, o_rx] * dt + tol
         nb = -1
         for i in range(age_edges.shape[0]):
             if age_edges[i] <= age:
                 nb += 1
-        age_sumsq[b, f, nb] += d * d
-        age_n[b, f, nb] += 1
-    if k >= 1 and k - 1 >= S.first_after and rx:
-        bp_sum[b, f] += prev_d[b, f]
-        bp_max[b, f] = max(bp_max[b, f], prev_d[b, f])
-        bp_n[b, f] += 1
+        af[b, f, o_as + nb] += d * d
+        ai[b, f, o_an + nb] += 1
+    if k >= 1 and k - 1 >= first_after and rx:
+        af[b, f, o_bs] += af[b, f, o_pd]
+        af[b, f, o_bm] = max(af[b, f, o_bm], af[b, f, o_pd])
+        ai[b, f, o_bn] += 1
     for q in range(10):
-        prev_e[b, f, q] = e[q]
-    prev_d[b, f] = d
+        af[b, f, o_pe + q] = e[q]
+    af[b, f, o_pd] = d
 
 
 @njit(**JIT)
@@ -830,10 +839,7 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
     received, noise, broadcast, bindex = IN.received, IN.noise, IN.broadcast, IN.bindex
     r_eta, r_eta_dot, r_eta_d, r_eta_dot_d, r_u, r_tau, r_sat, r_hat, r_extra = (
         R.eta, R.eta_dot, R.eta_d, R.eta_dot_d, R.u_lin, R.tau, R.saturated, R.hat, R.extra)
-    (last_out, max_after, sumsq, jit_max, jit_sumsq, prev_e, d_sumsq, d_max, bp_sum, bp_max, bp_n, prev_d, last_rx,
-     ph_pos_sumsq, ph_pos_max, ph_est_sumsq, ph_est_max, ph_n, age_sumsq, age_n) = (A.last_out, A.max_after, A.sumsq,
-     A.jit_max, A.jit_sumsq, A.prev_e, A.d_sumsq, A.d_max, A.bp_sum, A.bp_max, A.bp_n, A.prev_d, A.last_rx,
-     A.ph_pos_sumsq, A.ph_pos_max, A.ph_est_sumsq, A.ph_est_max, A.ph_n, A.age_sumsq, A.age_n)
+    af, ai, offs = A.af, A.ai, A.offs
     min_sep, sat_n = A.min_sep, A.sat_n
     has_noise = IN.noise.shape[0] > 0
     nf = IN.noise.shape[2] if has_noise else 1
@@ -926,9 +932,7 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
                 dy = xhat[f, 1] - leader[1]
                 dz = xhat[f, 2] - leader[2]
                 d = math.sqrt(dx * dx + dy * dy + dz * dz)
-                accumulate(S, last_out, max_after, sumsq, jit_max, jit_sumsq, prev_e, d_sumsq, d_max, bp_sum, bp_max,
-                           bp_n, prev_d, last_rx, ph_pos_sumsq, ph_pos_max, ph_est_sumsq, ph_est_max, ph_n, age_sumsq,
-                           age_n, band, age_edges, b, f, k, e, d,
+                accumulate(af, ai, offs, band, age_edges, S.first_after, dt, S.tol, b, f, k, e, d,
                            bc and received[b, k, f], phase)
             for i in range(N):
                 for j in range(i + 1, N):
