@@ -55,9 +55,6 @@ class StreamSpec:
     phase: np.ndarray  # (P, T) bool: manoeuvring at step k, per plan row
     plan_rows: np.ndarray  # (B,) plan row of batch row b
 
-    def first_after(self, dt: float) -> int:
-        """The first step k with t_k >= t0 (the after window is the suffix from there)."""
-        return int(np.ceil((self.t0_s - TOL) / dt - 1e-12)) if self.t0_s > 0 else 0
 
 
 def after_mask(T: int, dt: float, t0_s: float) -> np.ndarray:

@@ -50,7 +50,6 @@ Rec = namedtuple("Rec", "save_idx eta eta_dot eta_d eta_dot_d u_lin tau saturate
 log = logging.getLogger("uuvgrukf")
 SWITCH_CODES = {"sat": 0, "tanh": 1, "sign": 2}
 TRANSITION_CODES = {"kinematic": 0, "cv": 1}
-_compile_s: float | None = None  # the first call's compile (or cache load) time in this process
 
 
 class UnsupportedError(ValueError):
@@ -295,7 +294,6 @@ class Prepared:
         """The whole rollout; returns the seconds spent in the first (compiling) call."""
         from uuvgrukf.sim import kernels_nb
 
-        global _compile_s
         T = self.T
         args = (self.sim, self.ctrl, self.plant_k, self.plant_a, self.est, self.est_k, self.state, self.inputs,
                 self.acc, self.rec)
@@ -312,8 +310,6 @@ class Prepared:
         t0 = time.perf_counter()
         _compile(kernels_nb, args)
         compile_s = time.perf_counter() - t0
-        if _compile_s is None:
-            _compile_s = compile_s
         pool = ThreadPoolExecutor(len(blocks)) if len(blocks) > 1 else None
         try:
             for a, b in itertools.pairwise(stops):
@@ -347,11 +343,6 @@ def _compile(kernels_nb, args) -> None:
             if hasattr(fn, "_cache") and hasattr(fn, "_cache_hits"):
                 fn._cache.flush()
         kernels_nb.run_steps(0, 0, 0, 0, *args)
-
-
-def compile_seconds() -> float | None:
-    """The first compiled call's wall time in this process (compilation or cache load plus one stretch)."""
-    return _compile_s
 
 
 def first_failure(bad: np.ndarray, N: int) -> tuple[int, int, str] | None:

@@ -1,7 +1,10 @@
 """The one owner of the time loop (DESIGN §3, §4).
 
 ``rollout`` takes params built once, the initial state and inputs drawn before the loop (broadcast schedule,
-loss masks, positioning noise), and fills a preallocated record. Everything it calls is a pure step.
+loss masks, positioning noise), and fills a preallocated record of the rows it is asked to save, and the streaming
+metrics of every row. Two loops with one meaning: the numpy loop below (the readable reference; everything it
+calls is a pure step) and the compiled one of :mod:`uuvgrukf.sim.kernels_nb` (``backend="numba"``), equal to it
+within rounding (tests/test_backends.py).
 """
 
 from __future__ import annotations
