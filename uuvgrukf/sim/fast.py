@@ -31,6 +31,7 @@ from uuvgrukf.estimators.residual_family import ResidualBelief, ResidualFamily
 from uuvgrukf.estimators.strategies import Hold, KalmanFamily
 from uuvgrukf.kernels.hydro import linearising_tau
 from uuvgrukf.kernels.kalman import transition_matrix
+from uuvgrukf.sim import kernels_nb as nb
 from uuvgrukf.sim.kernels_nb import Est
 from uuvgrukf.sim.params import SimParams
 
@@ -98,19 +99,19 @@ class Prepared:
                          bool(c.rbf), bool(params.compensate_current))
         hydro = pl.hydro
         current = pl.current if hydro is None else hydro.current
-        pv = np.zeros((8, 5))
-        pv[0], pv[1] = pl.sin_amp, pl.cos_amp
+        pv = np.zeros((8, 5))  # the per-DOF vectors, rows named in kernels_nb
+        pv[nb.SIN], pv[nb.COS] = pl.sin_amp, pl.cos_amp
         if current is not None:
-            pv[7, :3] = current.gains
+            pv[nb.CUR_GAINS, :3] = current.gains
         base = _c(current.base) if current is not None else _empty(B, 3)
         tv, ts = _empty(B, N, 3, 5), _empty(B, N, 2)
         if hydro is not None:
             nom, tru = hydro.nominal, hydro.true
-            pv[2], pv[3], pv[4] = nom.mass, nom.linear, nom.quadratic
+            pv[nb.NOM_MASS], pv[nb.NOM_LIN], pv[nb.NOM_QUAD] = nom.mass, nom.linear, nom.quadratic
             if hydro.tau_max is not None:
-                pv[5] = hydro.tau_max
+                pv[nb.TAU_MAX] = hydro.tau_max
             if hydro.tau_rate_max is not None:
-                pv[6] = hydro.tau_rate_max
+                pv[nb.RATE_MAX] = hydro.tau_rate_max
             for j, a in enumerate((tru.mass, tru.linear, tru.quadratic)):
                 tv[:, :, j] = np.broadcast_to(a, (B, N, 5))
             ts[..., 0], ts[..., 1] = np.broadcast_to(tru.restoring, (B, N)), np.broadcast_to(tru.net_weight, (B, N))
