@@ -67,7 +67,7 @@ def supports(estimator) -> str | None:
     """None if the numba backend can run ``estimator``, else why not."""
     for est, _ in _blocks(estimator):
         if isinstance(est, KalmanFamily | ResidualFamily) and not isinstance(est.backend, BatchedKF):
-            return "the filterpy KF backend runs in Python only (kalman.backend=filterpy needs sim.backend=numpy)"
+            return "kalman.backend=filterpy (the oracle) runs in Python only"
         if not isinstance(est, Ideal | Hold | KalmanFamily | ResidualFamily | IMM):
             return f"estimator {type(est).__name__} has no compiled version"
     return None
