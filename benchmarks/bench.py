@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from uuvgrukf.analysis.stream import stream_spec
 from uuvgrukf.config import PAPER_ESTIMATORS, Config, KalmanConfig
 from uuvgrukf.estimators.kf_backends import make_backend
 from uuvgrukf.estimators.registry import build_estimator
@@ -37,7 +38,6 @@ from uuvgrukf.kernels.kalman import transition_matrix
 from uuvgrukf.runtime import apply_threads
 from uuvgrukf.sim.params import build_params, initial_state, nominal_episodes
 from uuvgrukf.sim.rollout import RolloutInputs, rollout
-from uuvgrukf.stages.evaluate import stream_spec
 from uuvgrukf.state import expand_groups
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -25,7 +25,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from uuvgrukf.analysis import estimate
+from uuvgrukf.analysis import metrics as M
 from uuvgrukf.analysis.estimate import AGE_BINS, AGE_RMSE, AGE_STEPS, PHASES, TOL
+from uuvgrukf.config import Config
+from uuvgrukf.kernels.channel import realised_loss_rate
 from uuvgrukf.state import ANGLES
 
 AGE_EDGES = np.array([lo for _, lo, _ in AGE_BINS])
@@ -196,4 +200,47 @@ def finalise(acc: dict[str, np.ndarray], T: int, dt: float, n_after: int) -> dic
         out[steps_name] = acc["age_n"][..., i].copy()
     out["min_separation_m"] = acc["min_sep"].copy()
     out["saturated_fraction"] = acc["sat_n"] / T
+    return out
+
+
+# ---------------------------------------------------------------- evaluate's settings, and replaying a record
+
+def row_bands(cfg: Config, names: list[str], E: int) -> np.ndarray:
+    """The settling band of every row ``s * E + e``: the ideal bands for ideal rows, the loss bands otherwise,
+    ``(S * E, 10)``."""
+    m = cfg.metrics
+    ideal = M.bands(m.band_position, m.band_angle, m.band_speed, m.band_rate)
+    loss = M.bands(m.band_position_loss, m.band_angle, m.band_speed, m.band_rate)
+    return np.array([ideal if names[b // E] == "ideal" else loss for b in range(len(names) * E)]).reshape(-1, 10)
+
+
+def manoeuvre_phase(cfg: Config, yaw_cmd: np.ndarray, dive_cmd: np.ndarray) -> np.ndarray:
+    """Manoeuvring at step k (``estimate.manoeuvring`` of the commands' changes), ``(..., T)``."""
+    period = round(cfg.channel.broadcast_period_s / cfg.scenario.dt)
+    return estimate.manoeuvring(estimate.changes(yaw_cmd, dive_cmd), period)
+
+
+def stream_spec(cfg: Config, params, names: list[str], n: int) -> StreamSpec:
+    """The streaming metrics' settings for a rollout of ``names`` x ``n`` episodes: the bands per row, t0 and the
+    manoeuvring phase of every plan row (DESIGN §9)."""
+    phase = manoeuvre_phase(cfg, params.plan.yaw_cmd, params.plan.dive_cmd)
+    return StreamSpec(t0_s=cfg.metrics.t0_s, band=row_bands(cfg, names, n), phase=phase, plan_rows=params.plan_rows)
+
+
+def record_metrics(cfg: Config, rec, names: list[str], E: int) -> dict[str, np.ndarray]:
+    """The streaming metrics replayed over a full record (one that a rollout did not stream, e.g. one built by
+    hand): the same accumulators, step by step."""
+    B, T, N, _ = rec.eta.shape
+    band, phase = row_bands(cfg, names, E), manoeuvre_phase(cfg, rec.yaw_cmd, rec.dive_cmd)  # (B, 10), (B, T)
+    dt = float(rec.t[1] - rec.t[0]) if T > 1 else cfg.scenario.dt
+    after = after_mask(T, dt, cfg.metrics.t0_s)
+    acc = new(B, N - 1, N)
+    for k in range(T):
+        e = follower_errors(rec.eta[:, k, 1:], rec.eta_dot[:, k, 1:], rec.eta_d[:, k, 1:], rec.eta_dot_d[:, k, 1:])
+        diff = rec.hat[:, k, :, :3] - rec.eta[:, k, None, 0, :3]
+        d = np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1] + diff[..., 2] * diff[..., 2])
+        received = rec.received[:, k] & bool(rec.broadcast[k])
+        update(acc, k, dt, after, band, e, d, rec.eta[:, k, :, :3], rec.saturated[:, k], received, phase[:, k])
+    out = finalise(acc, T, dt, int(after.sum()))
+    out["realised_loss_rate"] = realised_loss_rate(rec.broadcast, rec.received)
     return out

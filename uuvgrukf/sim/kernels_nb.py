@@ -7,6 +7,10 @@ to 1e-12. What differs is only how the work is laid out: the Kalman covariance p
 structure of A = [[I, dt I], [0, I]] (MATH Eq. 43; adding the exact zeros of the dense product changes nothing),
 and the linear solves and the Cholesky factor are written out (LU with partial pivoting, as LAPACK's gesv).
 
+One file on purpose: numba's cache is invalidated by a change to the file of the cached function only, not by a
+change to the files of the functions it calls, so the whole compiled loop lives here (a split would let an
+upgrade run stale machine code).
+
 The kernel runs steps [k0, k1) of a block of rows and keeps all of its state in the arrays it is given, so the driver
 (:mod:`uuvgrukf.sim.fast`) can stop it at a broadcast instant, let torch predict for every row that needs it
 in one call, and go on. Layout of the namedtuples: see :mod:`uuvgrukf.sim.fast`.
@@ -44,18 +48,6 @@ def wrap(a):
 
 
 # ---------------------------------------------------------------- kinematics (kernels/kinematics.py, kalman.py)
-
-@njit(inline="always", **JIT)
-def body_to_ned(eta, nu, out):
-    """``kinematics.body_to_ned`` for one vehicle: ``eta (>=5,), nu (5,) -> out (5,)``."""
-    ct, st, cp, sp = math.cos(eta[3]), math.sin(eta[3]), math.cos(eta[4]), math.sin(eta[4])
-    u, v, w = nu[0], nu[1], nu[2]
-    out[0] = cp * ct * u - sp * v + cp * st * w
-    out[1] = sp * ct * u + cp * v + sp * st * w
-    out[2] = -st * u + ct * w
-    out[3] = nu[3]
-    out[4] = nu[4] / ct
-
 
 @njit(inline="always", **JIT)
 def nu_from_state(x, out):

@@ -28,7 +28,6 @@ from uuvgrukf.analysis.stats import (
     paired_summary,
     summarise,
 )
-from uuvgrukf.analysis.stream import StreamSpec
 from uuvgrukf.config import GRU_ESTIMATORS, ChannelKind, Config, LeaderMode, SimBackend, to_dict
 from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.registry import build_estimator
@@ -156,18 +155,6 @@ def training_coverage(cfg: Config, predictor) -> list[str]:
     return lines
 
 
-def stream_spec(cfg: Config, params, names: list[str], n: int) -> StreamSpec:
-    """The streaming metrics' settings: the settling bands per row (ideal rows: the ideal bands), t0 and the
-    manoeuvring phase of every plan row (DESIGN §9)."""
-    m = cfg.metrics
-    band_ideal = M.bands(m.band_position, m.band_angle, m.band_speed, m.band_rate)
-    band_loss = M.bands(m.band_position_loss, m.band_angle, m.band_speed, m.band_rate)
-    band = np.array([band_ideal if names[b // n] == "ideal" else band_loss for b in range(len(names) * n)])
-    period = round(cfg.channel.broadcast_period_s / cfg.scenario.dt)
-    phase = estimate.manoeuvring(estimate.changes(params.plan.yaw_cmd, params.plan.dive_cmd), period)
-    return StreamSpec(t0_s=m.t0_s, band=band.reshape(-1, 10), phase=phase, plan_rows=params.plan_rows)
-
-
 def backend_for(cfg: Config, estimator) -> str:
     """``sim.backend``, or numpy where the compiled loop cannot run the configuration (said once in the log)."""
     if cfg.sim.backend is SimBackend.numpy:
@@ -219,35 +206,9 @@ def simulate(
              episodes.stop - 1, E, S, ", ".join(names), params.n_steps, backend)
     with progress("evaluate", params.n_steps, enabled=show_progress) as update:
         rec = rollout(params, estimator, eta0, eta_dot0, inputs, progress=update, row_names=row_names,
-                      backend=backend, save_rows=save_rows, stream=stream_spec(cfg, params, names, n))
+                      backend=backend, save_rows=save_rows, stream=stream.stream_spec(cfg, params, names, n))
     rec.metrics["realised_loss_rate"] = channel.realised_loss_rate(inputs.broadcast, inputs.received)
     return rec, names, n
-
-
-def record_metrics(cfg: Config, rec: Record, names: list[str], E: int) -> dict[str, np.ndarray]:
-    """The streaming metrics replayed over a full record (one that a rollout did not stream, e.g. one built by
-    hand): the same accumulators, step by step."""
-    B, T, N, _ = rec.eta.shape
-    m = cfg.metrics
-    band_ideal = M.bands(m.band_position, m.band_angle, m.band_speed, m.band_rate)
-    band_loss = M.bands(m.band_position_loss, m.band_angle, m.band_speed, m.band_rate)
-    band = np.array([band_ideal if names[b // E] == "ideal" else band_loss for b in range(B)]).reshape(B, 10)
-    period = round(cfg.channel.broadcast_period_s / cfg.scenario.dt)
-    phase = estimate.manoeuvring(estimate.changes(rec.yaw_cmd, rec.dive_cmd), period)  # (B, T)
-    dt = float(rec.t[1] - rec.t[0]) if T > 1 else cfg.scenario.dt
-    after = stream.after_mask(T, dt, m.t0_s)
-    acc = stream.new(B, N - 1, N)
-    for k in range(T):
-        e = stream.follower_errors(rec.eta[:, k, 1:], rec.eta_dot[:, k, 1:], rec.eta_d[:, k, 1:],
-                                   rec.eta_dot_d[:, k, 1:])
-        diff = rec.hat[:, k, :, :3] - rec.eta[:, k, None, 0, :3]
-        d = np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1] + diff[..., 2] * diff[..., 2])
-        received = rec.received[:, k] & bool(rec.broadcast[k])
-        stream.update(acc, k, dt, after, band, e, d, rec.eta[:, k, :, :3], rec.saturated[:, k], received,
-                      phase[:, k])
-    out = stream.finalise(acc, T, dt, int(after.sum()))
-    out["realised_loss_rate"] = channel.realised_loss_rate(rec.broadcast, rec.received)
-    return out
 
 
 def metrics_table(cfg: Config, rec: Record, names: list[str], E: int, first: int = 0) -> pd.DataFrame:
@@ -256,7 +217,7 @@ def metrics_table(cfg: Config, rec: Record, names: list[str], E: int, first: int
     The values are the streaming metrics of the rollout (``rec.metrics``, :mod:`uuvgrukf.analysis.stream`); the
     per-follower metrics (separation, loss rate, the leader-estimate and phase metrics of
     :mod:`uuvgrukf.analysis.estimate`) repeat over the follower's ten quantity rows."""
-    m = rec.metrics if rec.metrics is not None else record_metrics(cfg, rec, names, E)
+    m = rec.metrics if rec.metrics is not None else stream.record_metrics(cfg, rec, names, E)
     values = {k: m[k] for k in M.METRICS}
     sep = m["min_separation_m"][:, 1:]  # (B, F)
     B, F = sep.shape
