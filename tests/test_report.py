@@ -515,3 +515,11 @@ def test_sweep_figures_get_a_panel_per_kind():
     assert [title for title, _ in panels] == ["kind spiral", "kind lawnmower"]
     assert [[ln[0] for ln in lines] for _, lines in panels] == [["kf", "gru_kf"]] * 2
     np.testing.assert_array_equal(panels[0][1][0][3], [0.1, 0.3])
+
+
+def test_every_estimator_has_its_own_colour():
+    from uuvgrukf.config import ESTIMATORS
+    from uuvgrukf.report.figures import ESTIMATOR_COLORS
+
+    assert set(ESTIMATORS) <= set(ESTIMATOR_COLORS)
+    assert len(set(ESTIMATOR_COLORS.values())) == len(ESTIMATOR_COLORS)

@@ -22,8 +22,9 @@ PANELS = (
     ("longitudinal speed error ẋ", "m/s"), ("lateral speed error ẏ", "m/s"),
     ("vertical speed error ż", "m/s"), ("pitch-rate error θ̇", "rad/s"), ("yaw-rate error ψ̇", "rad/s"),
 )
+# one colour per estimator, none shared (before imm and hybrid had one, the C0..C9 fallback drew imm in kf's green)
 ESTIMATOR_COLORS = {"ideal": "tab:blue", "hold": "tab:gray", "kf": "tab:green", "gru": "tab:orange",
-                    "gru_kf": "tab:red"}
+                    "gru_kf": "tab:red", "imm": "tab:purple", "hybrid": "tab:brown"}
 LOST_STYLE = {"color": "tab:red", "alpha": 0.35, "linewidth": 0.8, "linestyle": ":"}
 
 
