@@ -1,8 +1,8 @@
 # Physical acoustic link (MATH §12.1-12.2): each packet is lost with the PER of its own link budget, from the range
 # at transmit time between the leader and that follower (Thorp absorption, spreading, the four-term ambient noise,
 # SNR -> Eb/N0 -> BER -> PER, Rician fading), decided in the loop at the broadcast instant (uuvgrukf/sim/link.py).
-# Timing: T_tx must fit channel.broadcast_period_s (checked); the decode delay t_s + T_tx + d/c + T_proc is not
-# simulated yet: a received packet is fused at its broadcast instant, as with the other kinds.
+# Timing: T_tx must fit channel.broadcast_period_s (checked); each packet is decoded at t_s + T_tx + d/c + T_proc,
+# d the range at transmit time, and used from the first control step at or after it (MATH §12.2-12.3).
 # A generic 1024-bps modem modelled on UnetStack's default DATA modem (MATH §12.2): T_tx = 0.2 + 8 (32 + 8)/1024
 # = 0.51 s. A value marked CHOSEN is a modelling choice, not a sourced figure.
 defaults:

@@ -3,6 +3,7 @@ kind: bernoulli       # bernoulli | gilbert_elliott | none
 loss_rate: 0.1
 mean_burst: 2.0       # gilbert_elliott only [packets]
 broadcast_period_s: 4.0
+delay_s: 0.0          # fixed stamp-to-decode delay [s] (bernoulli, gilbert_elliott); acoustic computes its own
 noise: null           # or [position m, angle rad, speed m/s, rate rad/s] std of positioning noise
 # kind=acoustic only (channel=acoustic and the modem presets; MATH §12.1-12.2). The values are those of the generic
 # 1024-bps modem, conf/channel/acoustic.yaml, which gives the source of each:

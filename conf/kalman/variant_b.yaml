@@ -8,6 +8,7 @@ r_true: [1.0e-6, 1.0e-10, 1.0e-8, 1.0e-12]
 r_gru_floor: [0.25, 1.0e-4, 2.5e-3, 4.0e-6]  # (0.5 m)^2, (0.01 rad)^2, (0.05 m/s)^2, (0.002 rad/s)^2; + channel.noise^2
 max_coast_s: 60.0       # coasting rule: this long without a packet, the estimate is a stopped leader (pose held, rates 0)
 hold: packet            # the hold estimator: packet (the last packet as it came) | stopped (its pose, rates 0)
+delay_compensation: true  # a delayed packet is fused at its stamp (MATH §12.3); false: as if measured at arrival
 # imm estimator: one mode per model (kinematic = Variant B | cv = Variant A), a Markov chain over them
 imm_models: [kinematic, cv]
 # Q per mode, [position, angle, speed, rate] each; null: q for kinematic, q_cv for cv. Default: cv is the quiet

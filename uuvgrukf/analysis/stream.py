@@ -114,14 +114,16 @@ def age_bin(age: np.ndarray) -> np.ndarray:
 
 def update(acc: dict[str, np.ndarray], k: int, dt: float, after: np.ndarray, band: np.ndarray, e: np.ndarray,
            d: np.ndarray, positions: np.ndarray, saturated: np.ndarray, received: np.ndarray,
-           last_change: np.ndarray, period: int) -> None:
+           last_change: np.ndarray, period: int, stamp: np.ndarray | None = None) -> None:
     """Fold step k into ``acc`` in place (the numpy backend). ``after (T,)`` bool, ``band (B, 10)``, follower
     errors ``e (B, F, 10)``, estimate distances ``d (B, F)``, all vehicles' positions ``(B, N, 3)``, saturated
-    ``(B, N)``, received at k ``(B, F)``, the latest command change at k ``last_change (B,)``."""
+    ``(B, N)``, a packet fused at k ``received (B, F)`` with its stamp step ``stamp (B, F)`` (None: stamped at k,
+    no delay), the latest command change at k ``last_change (B,)``. The age of information counts from the stamp of
+    the newest packet fused (MATH §12.5)."""
     acc["last_out"][np.abs(e) > band[:, None, :]] = k
     rx = received
     prev_rx = acc["last_rx"].copy()
-    acc["last_rx"][rx] = k
+    acc["last_rx"][rx] = k if stamp is None else stamp[rx]
     if after[k]:
         ae = np.abs(e)
         np.maximum(acc["max_after"], ae, out=acc["max_after"])

@@ -62,6 +62,9 @@ class ChannelConfig:
     min_per: float = 0.0  # irreducible PER floor in [0, 1): PER' = 1 - (1 - PER)(1 - min_per)
     sound_speed_mps: float = 1500.0  # c [m/s] (sea water)
     detect_snr_db: float | None = None  # SNR [dB] below which a packet is not detected; null = the PER alone decides
+    # the other kinds: a fixed stamp-to-decode delay [s] (0: fused at the broadcast instant, the paper's link);
+    # kind=acoustic computes its own, T_tx + d/c + T_proc, and refuses a non-zero delay_s
+    delay_s: float = 0.0
 
     @property
     def airtime_s(self) -> float:
@@ -89,6 +92,11 @@ class ChannelConfig:
         for name in ("header_bytes", "preamble_s", "processing_s", "wind_mps", "rician_k", "lognormal_db"):
             v = getattr(self, name)
             require(v >= 0, f"channel.{name} must be >= 0, got {v}")
+        require(math.isfinite(self.delay_s) and self.delay_s >= 0,
+                f"channel.delay_s must be >= 0 and finite, got {self.delay_s}")
+        require(self.kind is not ChannelKind.acoustic or self.delay_s == 0,
+                f"channel.delay_s={self.delay_s:g}: channel=acoustic computes each packet's delay from its airtime, "
+                f"range and channel.processing_s; set channel.delay_s=0 (or use channel.processing_s)")
         require(0.0 <= self.min_per < 1.0, f"channel.min_per must be in [0, 1), got {self.min_per}")
         if self.kind is ChannelKind.acoustic:
             require(self.airtime_s <= self.broadcast_period_s,

@@ -192,6 +192,9 @@ class KalmanConfig:
     # holds and its velocities and rates are zero (null: extrapolate without bound)
     max_coast_s: float | None = 60.0
     hold: HoldRates = HoldRates.packet  # the hold estimator: the last packet as it came, or stopped at its pose
+    # a delayed packet (channel.delay_s, channel=acoustic) is fused at its stamp: predict to t_s, update, predict
+    # to the arrival (MATH §12.3); false: fused as if measured at its arrival (the naive treatment, an ablation)
+    delay_compensation: bool = True
     # the imm estimator (uuvgrukf.estimators.imm): one mode per model (kinematic = Variant B, cv = Variant A)
     imm_models: list[str] = field(default_factory=lambda: ["kinematic", "cv"])
     # Q diag per mode, 4 values each (null: q for kinematic, q_cv for cv); default: cv is the quiet straight-line

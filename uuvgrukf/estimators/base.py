@@ -7,6 +7,7 @@ X = [eta; eta_dot], shape ``(B, F, 10)``. Strategy choice is resolved once, befo
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -70,3 +71,23 @@ class Stacked:
             st, X[sl] = est.step(st, inputs.rows(sl))
             new.append(st)
         return tuple(new), X
+
+
+def select(estimator: Estimator, mask: np.ndarray, new: Any, old: Any) -> Any:
+    """The estimator state that is ``new`` for the (row, follower) pairs of ``mask`` ``(B, F)`` and ``old``
+    elsewhere (the delivery layer fuses a packet for some followers at a step, :mod:`uuvgrukf.sim.delivery`).
+
+    A state is a dataclass of arrays whose first two axes are (row, follower), a bare such array, or, for
+    :class:`Stacked`, a tuple of its blocks' states; a state without arrays (``ideal``) is ``new``."""
+    if mask.all():
+        return new
+    if not mask.any():
+        return old
+    if isinstance(estimator, Stacked):
+        return tuple(select(est, mask[sl], n, o) for (est, sl), n, o in zip(estimator.blocks, new, old, strict=True))
+    if isinstance(new, np.ndarray):
+        return np.where(mask.reshape(mask.shape + (1,) * (new.ndim - 2)), new, old)
+    if dataclasses.is_dataclass(new):
+        return dataclasses.replace(new, **{f.name: select(estimator, mask, getattr(new, f.name), getattr(old, f.name))
+                                          for f in dataclasses.fields(new)})
+    return new

@@ -55,7 +55,7 @@ class IMMBelief:
     nu: np.ndarray  # (B, F, n, 5) body velocity held by the kinematic modes
     mu: np.ndarray  # (B, F, n) mode probabilities
     since: np.ndarray  # (B, F) steps since the last received packet
-    interact: bool  # the previous step was a broadcast: this step starts a new IMM cycle
+    interact: np.ndarray  # (B, F) bool: the previous step fused a slot, so this step starts a new IMM cycle
 
 
 def mode_labels(models: list[str]) -> tuple[str, ...]:
@@ -106,16 +106,19 @@ class IMM:
             nu=kalman.nu_from_state(x),
             mu=np.broadcast_to(self.mu0, (B, n_followers, n)).copy(),
             since=np.zeros((B, n_followers), dtype=np.int64),
-            interact=False,
+            interact=np.zeros((B, n_followers), dtype=bool),
         )
 
     def step(self, b: IMMBelief, inputs: StepInputs) -> tuple[IMMBelief, np.ndarray]:
         x, P, nu, mu, since = b.x, b.P, b.nu, b.mu, b.since
         if inputs.k >= 1:
             since = since + 1
-            if b.interact:
-                x, P = imm.interact(x, P, mu, self.params.M)
-                nu = kalman.nu_from_state(x)
+            if b.interact.any():
+                xi, Pi = imm.interact(x, P, mu, self.params.M)
+                nui = kalman.nu_from_state(xi)
+                on = b.interact
+                x, P = np.where(on[..., None, None], xi, x), np.where(on[..., None, None, None], Pi, P)
+                nu = np.where(on[..., None, None], nui, nu)
             x, P = imm.predict(x, P, nu, self.params)
             if self.max_coast_steps is not None:
                 coasting = since > self.max_coast_steps
@@ -124,7 +127,8 @@ class IMM:
             x, P, mu = imm.update(x, P, mu, self.params.M, inputs.packet, inputs.received, self.R_true)
             since = np.where(inputs.received, 0, since)
         X_hat, _ = imm.combine(x, None, mu)
-        return IMMBelief(x=x, P=P, nu=nu, mu=mu, since=since, interact=inputs.broadcast), X_hat
+        interact = np.full(since.shape, inputs.broadcast)
+        return IMMBelief(x=x, P=P, nu=nu, mu=mu, since=since, interact=interact), X_hat
 
     def extras(self, b: IMMBelief) -> np.ndarray:
         """The mode probabilities, one column per ``extra_names`` entry. Shapes: ``-> (B, F, n)``."""

@@ -12,6 +12,7 @@ loop runs in a few long stretches (for the progress bar).
 
 from __future__ import annotations
 
+import heapq
 import itertools
 import logging
 import time
@@ -30,6 +31,7 @@ from uuvgrukf.kernels.hydro import linearising_tau
 from uuvgrukf.kernels.kalman import transition_matrix
 from uuvgrukf.sim import kernels_nb as nb
 from uuvgrukf.sim.kernels_nb import Est
+from uuvgrukf.sim.delivery import arrival_steps, events
 from uuvgrukf.sim.params import SimParams
 
 Sim = namedtuple("Sim", "dt T N F first_after tol age_edges band last_change period plan_rows plan_eta plan_dot "
@@ -38,10 +40,12 @@ Ctrl = namedtuple("Ctrl", "c1 k h beta phi sw centres width gamma sigma dt rbf c
 PlantK = namedtuple("PlantK", "mode substeps damping frequency lumped has_current cur_var cur_freq hold_tau munk "
                               "nom_rest nom_nw has_tau_max has_rate")
 PlantA = namedtuple("PlantA", "pv phase cur_base tv ts")  # pv rows: kernels_nb.SIN ... CUR_GAINS
-EstK = namedtuple("EstK", "dt coast L slot H fill_s fill_steps n_modes")
+EstK = namedtuple("EstK", "dt coast L slot H fill_s fill_steps n_modes compensate")
+# cx .. cint: two saved copies of each follower's chain state (0: after the newest fused stamp, 1: the snapshot at
+# the last broadcast; kernels_nb.chain_copy); done, stamp_k, c_ok, c_slot: the delivery layer's bookkeeping
 State = namedtuple("State", "eta eta_dot W tau x P nu since count hist flags corr predicted imm_x imm_P imm_nu "
-                            "imm_mu interact bad")
-Inputs = namedtuple("Inputs", "broadcast bindex received noise gru_z gru_need")
+                            "imm_mu interact bad done stamp_k c_ok c_slot cx cP cnu csince cix ciP cinu cimu cint")
+Inputs = namedtuple("Inputs", "broadcast bindex received noise gru_z gru_need arrival sent bstep")
 Acc = namedtuple("Acc", "af ai offs min_sep sat_n min_z")  # the two blocks of uuvgrukf.analysis.stream, slot offsets
 Rec = namedtuple("Rec", "save_idx eta eta_dot eta_d eta_dot_d u_lin tau saturated hat extra")
 
@@ -84,7 +88,8 @@ class Prepared:
     """Everything one compiled rollout needs, built once."""
 
     def __init__(self, params: SimParams, estimator, eta0: np.ndarray, eta_dot0: np.ndarray, inputs,
-                 save_rows: np.ndarray, stream, acc: dict | None, link_out: dict | None = None) -> None:
+                 save_rows: np.ndarray, stream, acc: dict | None, link_out: dict | None = None,
+                 packets: dict | None = None) -> None:
         why = supports(estimator)
         if why is not None:
             raise UnsupportedError(why)
@@ -135,12 +140,18 @@ class Prepared:
         self.sim = Sim(float(dt), int(T), int(N), int(F), int(first_after), float(TOL), _c(AGE_EDGES), _c(band),
                        _c(last_change, np.int64), int(period), _c(params.plan_rows, np.int64), _c(plan.eta),
                        _c(plan.eta_dot), _c(plan.eta_ddot), _c(params.offsets).reshape(-1, 3), bool(metrics))
-        self._estimators(estimator, eta0, eta_dot0, params, dt)
+        self._estimators(estimator, eta0, eta_dot0, params, dt, bool(inputs.compensate))
         self.state = self._state(params, eta0, eta_dot0, hydro)
         noise = inputs.noise if inputs.noise is not None else np.zeros((0, 1, 1, 10))
+        Pn = int(inputs.broadcast.sum())
+        self.packets = packets
+        arrival = np.full((B, Pn, max(F, 1)), np.iinfo(np.int64).max // 4, np.int64)
+        if packets is not None and F:
+            arrival[...] = packets["arrival"]
         self.inputs = Inputs(_c(inputs.broadcast, bool), _c(np.cumsum(inputs.broadcast) - 1, np.int64),
                              _c(inputs.received, bool), _c(noise),
-                             _empty(B, max(F, 1), 10), np.zeros((B, max(F, 1)), bool))
+                             _empty(B, max(F, 1), 10), np.zeros((B, max(F, 1)), bool), arrival, _empty(B, Pn, 10),
+                             _c(np.flatnonzero(inputs.broadcast), np.int64))
         self.acc_dict = acc
         self.link, self.link_out = inputs.link, link_out
         from uuvgrukf.analysis.stream import new
@@ -160,7 +171,7 @@ class Prepared:
         self.save_rows = save_rows
 
     # ---------------------------------------------------------------- estimators
-    def _estimators(self, estimator, eta0, eta_dot0, params: SimParams, dt: float) -> None:
+    def _estimators(self, estimator, eta0, eta_dot0, params: SimParams, dt: float, compensate: bool) -> None:
         B = self.B
         leader0 = np.concatenate([eta0[:, 0], eta_dot0[:, 0]], -1)
         code = np.zeros(B, np.int64)
@@ -227,7 +238,7 @@ class Prepared:
             self.extra_names = ()
         self.est = Est(code, mode, trans, Q, R_true, R_gru, _c(mode_trans, np.int64), _c(Qm), _c(M))
         self.est_k = EstK(float(dt), int(coast), int(L), int(slot), int(H), float(fill_s), int(fill_steps),
-                          int(n_modes))
+                          int(n_modes), compensate)
         self._inits = inits
         self._leader0 = leader0
 
@@ -244,7 +255,12 @@ class Prepared:
             count=_empty(B, Fm, dtype=np.int64), hist=_empty(B, Fm, L, 10), flags=np.zeros((B, Fm, L), bool),
             corr=_empty(B, Fm, H, 10), predicted=np.zeros((B, Fm), bool),
             imm_x=_empty(B, Fm, n, 10), imm_P=_empty(B, Fm, n, 10, 10), imm_nu=_empty(B, Fm, n, 5),
-            imm_mu=_empty(B, Fm, n), interact=np.zeros(B, bool), bad=np.full((B, 2), -1, np.int64),
+            imm_mu=_empty(B, Fm, n), interact=np.zeros((B, Fm), bool), bad=np.full((B, 2), -1, np.int64),
+            done=np.full((B, Fm), -1, np.int64), stamp_k=np.full((B, Fm), -1, np.int64), c_ok=np.zeros((B, Fm), bool),
+            c_slot=np.full(B, -1, np.int64), cx=_empty(B, Fm, 2, 10), cP=_empty(B, Fm, 2, 10, 10),
+            cnu=_empty(B, Fm, 2, 5), csince=_empty(B, Fm, 2, dtype=np.int64), cix=_empty(B, Fm, 2, n, 10),
+            ciP=_empty(B, Fm, 2, n, 10, 10), cinu=_empty(B, Fm, 2, n, 5), cimu=_empty(B, Fm, 2, n),
+            cint=np.zeros((B, Fm, 2), bool),
         )
         if F == 0:
             return st
@@ -263,55 +279,73 @@ class Prepared:
                 st.hist[rows, :, L - hist.shape[2]:] = hist
                 if isinstance(est, ResidualFamily):
                     st.flags[rows], st.corr[rows], st.predicted[rows] = b0.flags, b0.corrections, b0.predicted
+        # the state "after the newest fused stamp" starts as the initial state (stamp -1: before step 0)
+        for saved, a in ((st.cx, st.x), (st.cP, st.P), (st.cnu, st.nu), (st.csince, st.since), (st.cix, st.imm_x),
+                         (st.ciP, st.imm_P), (st.cinu, st.imm_nu), (st.cimu, st.imm_mu), (st.cint, st.interact)):
+            saved[:, :, 0] = a
         return st
 
-    # ---------------------------------------------------------------- the link and the GRU at broadcast instants
+    # ---------------------------------------------------------------- the link and the GRU where slots are fused
     def decide_link(self, k: int) -> None:
         """channel=acoustic: reception at broadcast step k from the positions at t_k (the function the numpy loop
-        calls, :meth:`uuvgrukf.sim.link.Link.decide`), into the mask the kernel reads."""
+        calls, :meth:`uuvgrukf.sim.link.Link.decide`), into the mask and the arrival steps the kernel reads."""
         m = int(self.inputs.bindex[k])
         eta = self.state.eta
-        rx, d, snr = self.link.decide(m, eta[:, 0, :3], eta[:, 1:, :3])
+        rx, d, snr, delay = self.link.decide(m, eta[:, 0, :3], eta[:, 1:, :3])
         self.inputs.received[:, k] &= rx
         self.link_out["range_m"][:, m], self.link_out["snr_db"][:, m] = d, snr
+        self.packets["delay_s"][:, m] = delay
+        self.inputs.arrival[:, m, :self.F] = arrival_steps(k, delay, self.est_k.dt)
 
-    def before_broadcast(self, k: int) -> None:
-        """Predictions for every row that needs one at broadcast step k (one predictor call per family)."""
-        st, inp = self.state, self.inputs
-        received = inp.received[:, k]
+    def before_events(self, k: int) -> None:
+        """Predictions for every follower that fuses a lost slot at step k (one predictor call per family), from its
+        history (unchanged since the last fused slot) and its coasting counter at the slot's stamp."""
+        st, inp, F = self.state, self.inputs, self.F
+        ev, slot = events(inp.arrival[:, :, :F], st.done[:, :F], int(inp.bindex[k]), k)
+        k_m = inp.bstep[np.maximum(slot, 0)]  # (B, F)
+        rx_all = np.take_along_axis(inp.received, k_m[:, None, :], 1)[:, 0]  # received[b, k_m[b, f], f]
+        # the step the slot is fused at, and the coasting counter there (since counts from 1 at each step >= 1)
+        k_f = k_m if self.est_k.compensate else np.full_like(k_m, k)
+        since_at = st.since[:, :F] + 1 - (k - k_f)
         for kind, est, rows in self.hooks:
-            rx = received[rows]
+            E, rx, kf = ev[rows], rx_all[rows], k_f[rows]
             if kind == "kalman":
-                need = ~rx & (st.count[rows] >= est.L) & (est.is_gru | est.is_gru_kf)
-                if k >= 1 and est.max_coast_steps is not None:
-                    need &= ~(st.since[rows] + 1 > est.max_coast_steps)
+                need = E & ~rx & (st.count[rows, :F] >= est.L) & (est.is_gru | est.is_gru_kf)
+                if est.max_coast_steps is not None:
+                    need &= ~((kf >= 1) & (since_at[rows] > est.max_coast_steps))
                 need &= st.bad[rows, 0][:, None] < 0
                 z = np.zeros(need.shape + (10,))
                 if need.any():
-                    z[need] = est.predictor.predict(st.hist[rows][need][:, -est.L:])
-                inp.gru_need[rows] = need
-                inp.gru_z[rows] = z
+                    z[need] = est.predictor.predict(st.hist[rows, :F][need][:, -est.L:])
+                inp.gru_need[rows, :F] = need
+                inp.gru_z[rows, :F] = z
             else:
-                bel = ResidualBelief(x=None, P=None, nu=None, since=None, history=st.hist[rows],
-                                     flags=st.flags[rows], count=st.count[rows], corrections=st.corr[rows],
-                                     predicted=st.predicted[rows])
-                first_loss = ~rx & bel.flags[:, :, -1] & (bel.count > 0)
+                bel = ResidualBelief(x=None, P=None, nu=None, since=None, history=st.hist[rows, :F],
+                                     flags=st.flags[rows, :F], count=st.count[rows, :F],
+                                     corrections=st.corr[rows, :F], predicted=st.predicted[rows, :F])
+                first_loss = E & ~rx & bel.flags[:, :, -1] & (bel.count > 0)
                 corrections, predicted = est._predict(bel, first_loss)
-                st.corr[rows] = corrections
-                st.predicted[rows] = predicted & ~rx
+                st.corr[rows, :F] = corrections
+                st.predicted[rows, :F] = np.where(E, predicted & ~rx, bel.predicted)
 
     def run(self, progress: Callable[[int], None] | None = None) -> float:
-        """The whole rollout; returns the seconds spent in the first (compiling) call."""
+        """The whole rollout; returns the seconds spent in the first (compiling) call.
+
+        The kernel runs in stretches between stops: every broadcast when the link decides there (acoustic) or a
+        GRU row exists, and every step where some follower fuses a slot when a GRU row exists (the predictions
+        are made there, before the step); otherwise twenty stretches, for the progress bar."""
         from uuvgrukf.sim import kernels_nb
 
         T = self.T
         args = (self.sim, self.ctrl, self.plant_k, self.plant_a, self.est, self.est_k, self.state, self.inputs,
                 self.acc, self.rec)
+        bsteps = [int(k) for k in self.inputs.bstep]
+        stops = {0, T, *range(0, T, max(1, T // 20))}
         if self.hooks or self.link is not None:
-            stops = list(np.flatnonzero(self.inputs.broadcast)) + [T]
-        else:
-            stops = list(range(0, T, max(1, T // 20))) + [T]
-        stops = sorted(set(int(s) for s in stops))
+            stops.update(bsteps)
+        if self.hooks:
+            stops.update(int(a) for a in np.unique(self.inputs.arrival) if a < T)
+        heap = sorted(stops)
         from uuvgrukf.runtime import loop_threads
 
         n = loop_threads(self.B)
@@ -321,20 +355,32 @@ class Prepared:
         compile_s = time.perf_counter() - t0
         pool = ThreadPoolExecutor(n) if len(blocks) > 1 else None
         try:
-            for a, b in itertools.pairwise(stops):
+            a = heapq.heappop(heap)
+            while a < T:
                 if self.link is not None and self.inputs.broadcast[a]:
                     self.decide_link(a)
-                if self.hooks and self.inputs.broadcast[a]:
-                    self.before_broadcast(a)
+                    if self.hooks:
+                        m = int(self.inputs.bindex[a])
+                        for s in np.unique(self.inputs.arrival[:, m, :self.F]):
+                            if a < s < T:
+                                heapq.heappush(heap, int(s))
+                if self.hooks:
+                    self.before_events(a)
+                while heap[0] <= a:
+                    heapq.heappop(heap)
+                b = heap[0]
                 if pool is None:
                     kernels_nb.run_steps(a, b, 0, self.B, *args)
                 else:
                     list(pool.map(lambda blk, a=a, b=b: kernels_nb.run_steps(a, b, blk[0], blk[1], *args), blocks))
                 if progress is not None:
                     progress(b)
+                a = heapq.heappop(heap)
         finally:
             if pool is not None:
                 pool.shutdown()
+        if self.packets is not None and self.F:
+            self.packets["arrival"][...] = self.inputs.arrival[..., :self.F]
         return compile_s
 
 

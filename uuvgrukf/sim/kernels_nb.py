@@ -783,6 +783,59 @@ def kalman_step(EL, K, code, mode, x, P, nu, since, count, hist, flags, corr, pr
     return since, count
 
 
+@njit(**JIT)
+def follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, corr, predicted, need, z, imm_x, imm_P,
+                  imm_nu, imm_mu, imm_old, imm_x0, imm_P0, interact, k, bc, rx, packet, leader, out, w, wm, M1, tmp):
+    """One estimator step of follower f (``Estimator.step`` of the row's code), writing X_hat into ``out``; ``bc``:
+    the step fuses a slot (received: ``rx`` with ``packet``)."""
+    if code == IDEAL:
+        for q in range(10):
+            out[q] = leader[q]
+    elif code == HOLD:  # mode 1: kalman.hold=stopped (the packet's pose, rates 0)
+        if rx:
+            for q in range(10):
+                x[f, q] = packet[q] if mode == 0 or q < 5 else 0.0
+        for q in range(10):
+            out[q] = x[f, q]
+    elif code == IMM:
+        since[f] = imm_step(EL, K, imm_x[f], imm_P[f], imm_nu[f], imm_mu[f], imm_old[f], imm_x0[f], imm_P0[f],
+                            since[f], interact[f], k, bc, rx, packet, out, w, wm, M1, tmp)
+        interact[f] = bc
+    else:
+        since[f], count[f] = kalman_step(EL, K, code, mode, x[f], P[f], nu[f], since[f], count[f], hist[f], flags[f],
+                                         corr[f], predicted[f], need and bc, z, k, bc, rx, packet, out, w, wm, M1,
+                                         tmp)
+
+
+@njit(**JIT)
+def chain_copy(to_saved, j, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx, cP, cnu, csince, cix,
+               ciP, cinu, cimu, cint):
+    """Copy follower f's chain state (what silent steps change: x, P, nu, since, the IMM's modes and its interaction
+    flag) into saved copy j (``to_saved``; 0: after the newest fused stamp, 1: the snapshot at the last broadcast)
+    or back from it. The slot state (histories, counts, corrections) changes only when a slot is fused."""
+    n = imm_x.shape[1]
+    if to_saved:
+        cx[f, j, :] = x[f]
+        cP[f, j, :, :] = P[f]
+        cnu[f, j, :] = nu[f]
+        cix[f, j] = imm_x[f]
+        ciP[f, j] = imm_P[f]
+        cinu[f, j] = imm_nu[f]
+        cimu[f, j, :n] = imm_mu[f]
+        csince[f, j] = since[f]
+        cint[f, j] = interact[f]
+    else:
+        x[f, :] = cx[f, j]
+        P[f, :, :] = cP[f, j]
+        nu[f, :] = cnu[f, j]
+        imm_x[f] = cix[f, j]
+        imm_P[f] = ciP[f, j]
+        imm_nu[f] = cinu[f, j]
+        imm_mu[f, :] = cimu[f, j, :n]
+        since[f] = csince[f, j]
+        interact[f] = cint[f, j]
+
+
 # ---------------------------------------------------------------- the loop
 
 # the accumulator fields in the order of the slot offsets ``offs`` the driver passes (uuvgrukf.analysis.stream.LAYOUT)
@@ -792,8 +845,9 @@ ACC_ORDER = ("last_out", "max_after", "sumsq", "jit_max", "jit_sumsq", "prev_e",
 
 
 @njit(inline="always", **JIT)
-def accumulate(af, ai, offs, band, age_edges, first_after, dt, tol, b, f, k, e, d, rx, lc, period):
-    """``stream.update`` for one follower (same order of operations), on the two accumulator blocks ``af``
+def accumulate(af, ai, offs, band, age_edges, first_after, dt, tol, b, f, k, e, d, rx, stamp, lc, period):
+    """``stream.update`` for one follower (same order of operations; ``rx``: a packet stamped at step ``stamp``
+    fused at k), on the two accumulator blocks ``af``
     (float64) and ``ai`` (int64) ``(B, F, slots)``; ``offs`` gives each field's first slot (``ACC_ORDER``). Two
     array arguments, not twenty: every array an inlined call takes costs reference counting on each call."""
     o_lo, o_ma, o_ss, o_jm, o_js, o_pe = offs[0], offs[1], offs[2], offs[3], offs[4], offs[5]
@@ -806,7 +860,7 @@ def accumulate(af, ai, offs, band, age_edges, first_after, dt, tol, b, f, k, e, 
             ai[b, f, o_lo + q] = k
     prev_rx = ai[b, f, o_rx]
     if rx:
-        ai[b, f, o_rx] = k
+        ai[b, f, o_rx] = stamp
     if k >= first_after:
         for q in range(10):
             ae = abs(e[q])
@@ -860,7 +914,14 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
     hist, flags, corr, predicted = X.hist[b].copy(), X.flags[b].copy(), X.corr[b].copy(), X.predicted[b].copy()
     imm_x, imm_P, imm_nu, imm_mu = X.imm_x[b].copy(), X.imm_P[b].copy(), X.imm_nu[b].copy(), X.imm_mu[b].copy()
     imm_old, imm_x0, imm_P0 = np.empty_like(imm_x), np.empty_like(imm_x), np.empty_like(imm_P)
-    interact = X.interact[b]
+    interact = X.interact[b].copy()
+    # delivery (uuvgrukf.sim.delivery): the last slot fused, the saved chain states, the snapshot's validity
+    done, stamp_k, c_ok = X.done[b].copy(), X.stamp_k[b].copy(), X.c_ok[b].copy()
+    cx, cP, cnu, csince = X.cx[b].copy(), X.cP[b].copy(), X.cnu[b].copy(), X.csince[b].copy()
+    cix, ciP, cinu, cimu, cint = X.cix[b].copy(), X.ciP[b].copy(), X.cinu[b].copy(), X.cimu[b].copy(), X.cint[b].copy()
+    c_slot = X.c_slot[b]
+    fused = np.zeros(Fm, np.bool_)
+    fused_at = np.zeros(Fm, np.int64)
     gru_z, gru_need = IN.gru_z[b].copy(), IN.gru_need[b].copy()
     phase_b, base, tv, ts = PA.phase[b], PA.cur_base[b].copy(), PA.tv[b].copy(), PA.ts[b].copy()
     # row-local copies of the small shared parameter arrays: views of shared arrays inside the loop would touch
@@ -894,6 +955,8 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
     plan_eta, plan_dot, plan_ddot, s_change, band, age_edges = (S.plan_eta, S.plan_dot, S.plan_ddot, S.last_change,
                                                                S.band, S.age_edges)
     received, noise, broadcast, bindex = IN.received, IN.noise, IN.broadcast, IN.bindex
+    arrival, sent, bstep = IN.arrival, IN.sent, IN.bstep
+    comp = K.compensate
     r_eta, r_eta_dot, r_eta_d, r_eta_dot_d, r_u, r_tau, r_sat, r_hat, r_extra = (
         R.eta, R.eta_dot, R.eta_d, R.eta_dot_d, R.u_lin, R.tau, R.saturated, R.hat, R.extra)
     af, ai, offs = A.af, A.ai, A.offs
@@ -909,32 +972,62 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
             leader[5 + j] = ed[0, j]
         bc = broadcast[k]
         m = bindex[k]
+        if bc:
+            for q in range(10):
+                sent[b, m, q] = leader[q]
+            c_slot = m
         for f in range(F):
-            rx = bc and received[b, k, f]
-            if bc:
-                for q in range(10):
-                    packet[q] = leader[q] + noise[b, m, f if nf > 1 else 0, q] if has_noise else leader[q]
             out = xhat[f]
-            if code == IDEAL:
-                for q in range(10):
-                    out[q] = leader[q]
-            elif code == HOLD:  # mode 1: kalman.hold=stopped (the packet's pose, rates 0)
-                if rx:
-                    for q in range(10):
-                        x[f, q] = packet[q] if mode == 0 or q < 5 else 0.0
-                for q in range(10):
-                    out[q] = x[f, q]
-            elif code == IMM:
-                since[f] = imm_step(EL, K, imm_x[f], imm_P[f], imm_nu[f], imm_mu[f], imm_old[f], imm_x0[f],
-                                    imm_P0[f], since[f], interact, k, bc, rx, packet, out, w, wm, M1, tmp)
-                if r >= 0:
-                    for jj in range(K.n_modes):
-                        r_extra[r, k, f, jj] = imm_mu[f, jj]
+            if bc and comp and code >= KALMAN:  # the snapshot: the chain state before the broadcast step
+                chain_copy(True, 1, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx, cP, cnu, csince,
+                           cix, ciP, cinu, cimu, cint)
+                c_ok[f] = True
+            ev = -1  # the newest slot not yet fused that arrives now (sim.delivery.events)
+            for mm in range(done[f] + 1, m + 1):
+                if arrival[b, mm, f] == k:
+                    ev = mm
+            fused[f] = False
+            if ev < 0:
+                follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, corr, predicted, False, gru_z[f],
+                              imm_x, imm_P, imm_nu, imm_mu, imm_old, imm_x0, imm_P0, interact, k, False, False, packet,
+                              leader, out, w, wm, M1, tmp)
             else:
-                since[f], count[f] = kalman_step(EL, K, code, mode, x[f], P[f], nu[f], since[f], count[f], hist[f],
-                                                 flags[f], corr[f], predicted[f], gru_need[f] and bc, gru_z[f], k,
-                                                 bc, rx, packet, out, w, wm, M1, tmp)
-        interact = bc
+                km = bstep[ev]
+                rx = received[b, km, f]
+                for q in range(10):
+                    packet[q] = sent[b, ev, q] + noise[b, ev, f if nf > 1 else 0, q] if has_noise else sent[b, ev, q]
+                if code < KALMAN or not comp:  # hold, ideal, or the naive fusion: the packet as measured now
+                    follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, corr, predicted,
+                                  gru_need[f], gru_z[f], imm_x, imm_P, imm_nu, imm_mu, imm_old, imm_x0, imm_P0,
+                                  interact, k, True, rx, packet, leader, out, w, wm, M1, tmp)
+                else:  # at the stamp: the state before step km, the broadcast step there, then on to k
+                    if c_ok[f] and c_slot == ev:
+                        chain_copy(False, 1, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx, cP, cnu,
+                                   csince, cix, ciP, cinu, cimu, cint)
+                    else:
+                        chain_copy(False, 0, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx, cP, cnu,
+                                   csince, cix, ciP, cinu, cimu, cint)
+                        for j in range(stamp_k[f] + 1, km):
+                            follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, corr, predicted,
+                                          False, gru_z[f], imm_x, imm_P, imm_nu, imm_mu, imm_old, imm_x0, imm_P0,
+                                          interact, j, False, False, packet, leader, out, w, wm, M1, tmp)
+                    follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, corr, predicted,
+                                  gru_need[f], gru_z[f], imm_x, imm_P, imm_nu, imm_mu, imm_old, imm_x0, imm_P0,
+                                  interact, km, True, rx, packet, leader, out, w, wm, M1, tmp)
+                    chain_copy(True, 0, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx, cP, cnu,
+                               csince, cix, ciP, cinu, cimu, cint)
+                    stamp_k[f] = km
+                    for j in range(km + 1, k + 1):
+                        follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, corr, predicted,
+                                      False, gru_z[f], imm_x, imm_P, imm_nu, imm_mu, imm_old, imm_x0, imm_P0,
+                                      interact, j, False, False, packet, leader, out, w, wm, M1, tmp)
+                c_ok[f] = False
+                done[f] = ev
+                fused[f] = rx
+                fused_at[f] = km
+            if code == IMM and r >= 0:
+                for jj in range(K.n_modes):
+                    r_extra[r, k, f, jj] = imm_mu[f, jj]
         for j in range(5):
             des[0, 0, j] = plan_eta[pr, k, j]
             des[1, 0, j] = plan_dot[pr, k, j]
@@ -989,8 +1082,8 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
                 dy = xhat[f, 1] - leader[1]
                 dz = xhat[f, 2] - leader[2]
                 d = math.sqrt(dx * dx + dy * dy + dz * dz)
-                accumulate(af, ai, offs, band, age_edges, S.first_after, dt, S.tol, b, f, k, e, d,
-                           bc and received[b, k, f], lc, S.period)
+                accumulate(af, ai, offs, band, age_edges, S.first_after, dt, S.tol, b, f, k, e, d, fused[f],
+                           fused_at[f], lc, S.period)
             for i in range(N):
                 for j in range(i + 1, N):
                     dx = eta[i, 0] - eta[j, 0]
@@ -1029,6 +1122,9 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
     X.hist[b], X.flags[b] = hist, flags
     X.imm_x[b], X.imm_P[b], X.imm_nu[b], X.imm_mu[b] = imm_x, imm_P, imm_nu, imm_mu
     X.interact[b] = interact
+    X.done[b], X.stamp_k[b], X.c_ok[b], X.c_slot[b] = done, stamp_k, c_ok, c_slot
+    X.cx[b], X.cP[b], X.cnu[b], X.csince[b] = cx, cP, cnu, csince
+    X.cix[b], X.ciP[b], X.cinu[b], X.cimu[b], X.cint[b] = cix, ciP, cinu, cimu, cint
     if bad_k >= 0:
         X.bad[b, 0], X.bad[b, 1] = bad_k, bad_what
 

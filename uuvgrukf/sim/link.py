@@ -17,7 +17,8 @@ follower that holds its slot worse stands farther off: that coupling is the poin
 Gilbert–Elliott mask of ``channel.loss_rate`` and ``channel.mean_burst`` on top of the physics (loss_rate 0:
 none), for bursts the budget does not explain.
 
-Timing is not modelled yet: a received packet is fused at its broadcast instant, as with the other kinds.
+Timing (MATH §12.2): each packet is decoded at t_s + T_tx + d/c + T_proc, d the same range at transmit time
+(:meth:`Link.decide` returns the delay; :mod:`uuvgrukf.sim.delivery` turns it into the control step of arrival).
 Shapes: draws ``(B, P, F)`` (rows, broadcasts, followers); positions ``(B, 3)`` and ``(B, F, 3)``.
 """
 
@@ -45,6 +46,9 @@ class LinkBudget:
     modulation: str
     min_per: float
     detect_snr_db: float | None
+    airtime_s: float  # T_tx
+    processing_s: float  # T_proc
+    sound_speed_mps: float  # c
 
 
 @dataclass(frozen=True)
@@ -60,8 +64,9 @@ class Link:
         return Link(self.budget, self.u[idx], self.power[idx], self.gain_db[idx])
 
     def decide(self, m: int, leader_xyz: np.ndarray, follower_xyz: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Broadcast number m: (received by the physics ``(B, F)`` bool, range [m] and packet SNR [dB], ``(B, F)``)."""
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Broadcast number m: (received by the physics ``(B, F)`` bool, range [m], packet SNR [dB] and
+        stamp-to-decode delay T_tx + d/c + T_proc [s], each ``(B, F)``)."""
         p = self.budget
         diff = follower_xyz - leader_xyz[:, None, :]
         d = np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1] + diff[..., 2] * diff[..., 2])
@@ -70,7 +75,8 @@ class Link:
         snr = acoustic.faded_snr_db(mean, self.power[:, m], self.gain_db[:, m])
         per = acoustic.per_from_snr(snr, p.bandwidth_hz, p.bitrate_bps, p.n_bytes, p.modulation, p.min_per,
                                     p.detect_snr_db)
-        return self.u[:, m] >= per, d, snr
+        delay = acoustic.decode_delay_s(p.airtime_s, d, p.sound_speed_mps, p.processing_s)
+        return self.u[:, m] >= per, d, snr, delay
 
 
 def budget(ch) -> LinkBudget:
@@ -81,6 +87,7 @@ def budget(ch) -> LinkBudget:
         n_bytes=int(ch.packet_bytes + ch.header_bytes), spreading=float(ch.spreading), shipping=float(ch.shipping),
         wind_mps=float(ch.wind_mps), modulation=ch.modulation.value, min_per=float(ch.min_per),
         detect_snr_db=None if ch.detect_snr_db is None else float(ch.detect_snr_db),
+        airtime_s=float(ch.airtime_s), processing_s=float(ch.processing_s), sound_speed_mps=float(ch.sound_speed_mps),
     )
 
 

@@ -10,6 +10,7 @@ within rounding (tests/test_backends.py).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -18,12 +19,13 @@ from uuvgrukf.analysis.stream import StreamSpec, after_mask, finalise, follower_
 from uuvgrukf.analysis.stream import new as new_accumulators
 from uuvgrukf.analysis.stream import update as update_accumulators
 from uuvgrukf.errors import UserError
-from uuvgrukf.estimators.base import Estimator, StepInputs
+from uuvgrukf.estimators.base import Estimator
 from uuvgrukf.kernels.controller import control_step
 from uuvgrukf.kernels.current import disturbance
 from uuvgrukf.kernels.formation import follower_desired
 from uuvgrukf.kernels.hydro import linearising_tau
 from uuvgrukf.kernels.plant import advance
+from uuvgrukf.sim.delivery import Fusion, arrival_steps
 from uuvgrukf.sim.link import Link
 from uuvgrukf.sim.params import SimParams
 
@@ -38,6 +40,11 @@ class RolloutInputs:
     received: np.ndarray  # (B, T, F) bool: that broadcast reached follower f (with ``link``: the burst layer's)
     noise: np.ndarray | None = None  # (B, M, F, 10) positioning noise added to each broadcast, or None
     link: Link | None = None  # channel=acoustic: reception also decided in the loop (uuvgrukf.sim.link)
+    delay_s: float = 0.0  # the other kinds: a fixed stamp-to-decode delay (acoustic: the link's own)
+    compensate: bool = True  # fuse a delayed packet at its stamp (kalman.delay_compensation, sim.delivery)
+
+    def replace(self, **kw) -> RolloutInputs:
+        return dataclasses.replace(self, **kw)
 
 
 @dataclass(frozen=True)
@@ -67,6 +74,10 @@ class Record:
     # channel=acoustic, every row, per broadcast and follower (B, P, F): "received" (the loop's decisions),
     # "range_m" (at transmit time), "snr_db" (the packet's, faded)
     link: dict[str, np.ndarray] | None = None
+    # every row, per broadcast and follower (B, P, F): "delay_s" (stamp to decode), "arrival" (the control step it
+    # is used from, sim.delivery; beyond the run: never), "received", "fused" (received, arrived within the run and
+    # not dropped)
+    packets: dict[str, np.ndarray] | None = None
     backend: str = "numpy"
     compile_s: float = 0.0  # numba: the first call's compile or cache-load time
 
@@ -109,16 +120,21 @@ def rollout(
     rows = np.arange(B) if save_rows is None else np.asarray(save_rows, dtype=np.int64)
     acc = None if stream is None else new_accumulators(B, F, N)
     link_out = None
-    if inputs.link is not None:  # the loop writes its decisions into a working copy of the mask
-        P = int(inputs.broadcast.sum())
-        inputs = RolloutInputs(inputs.broadcast, inputs.received.copy(), inputs.noise, inputs.link)
+    P = int(inputs.broadcast.sum())
+    bsteps = np.flatnonzero(inputs.broadcast)
+    # the loop writes the acoustic link's decisions into working copies of the mask and the arrival steps
+    packets = {"delay_s": np.full((B, P, F), float(inputs.delay_s)),
+               "arrival": np.broadcast_to(arrival_steps(bsteps[None, :, None], inputs.delay_s, params.dt),
+                                          (B, P, F)).copy()}
+    if inputs.link is not None:
+        inputs = inputs.replace(received=inputs.received.copy())
         link_out = {"range_m": np.full((B, P, F), np.nan), "snr_db": np.full((B, P, F), np.nan)}
     if backend == "numba":
         from uuvgrukf.sim import fast
 
-        prep = fast.Prepared(params, estimator, eta0, eta_dot0, inputs, rows, stream, acc, link_out)
+        prep = fast.Prepared(params, estimator, eta0, eta_dot0, inputs, rows, stream, acc, link_out, packets)
         compile_s = prep.run(progress)
-        inputs = RolloutInputs(inputs.broadcast, prep.inputs.received, inputs.noise, inputs.link)
+        inputs = inputs.replace(received=prep.inputs.received)
         failure = fast.first_failure(prep.state.bad, N)
         if failure is not None:
             b, k, what = failure
@@ -130,21 +146,34 @@ def rollout(
         extras = {n: r.extra[..., i] for i, n in enumerate(prep.extra_names)}
     else:
         rec, extras = _loop(params, estimator, eta0, eta_dot0, inputs, progress, row_names, rows, stream, acc,
-                            link_out)
+                            link_out, packets)
         compile_s = 0.0
+    rx = inputs.received[:, inputs.broadcast]
     if link_out is not None:
-        link_out["received"] = inputs.received[:, inputs.broadcast]
+        link_out["received"] = rx
+    packets["received"] = rx
+    packets["fused"] = rx & fused_slots(packets["arrival"], T)
     plan_rows = params.plan_rows[rows]
     return Record(
         t=np.arange(T) * params.dt, broadcast=inputs.broadcast.copy(), received=inputs.received[rows],
         yaw_cmd=params.plan.yaw_cmd[plan_rows], dive_cmd=params.plan.dive_cmd[plan_rows], extras=extras,
         rows=None if save_rows is None else rows, backend=backend, compile_s=compile_s,
         metrics=None if acc is None else finalise(acc, T, params.dt, int(after_mask(T, params.dt, stream.t0_s).sum())),
-        link=link_out, **rec,
+        link=link_out, packets=packets, **rec,
     )
 
 
-def _loop(params, estimator, eta0, eta_dot0, inputs, progress, row_names, rows, stream, acc, link_out):
+def fused_slots(arrival: np.ndarray, T: int) -> np.ndarray:
+    """``(B, P, F)``: the slots a follower fused or closed: arrived within the run and before every newer slot
+    (:func:`uuvgrukf.sim.delivery.events` drops a slot when a newer one arrives first or at the same step)."""
+    if arrival.shape[1] == 0:
+        return np.zeros(arrival.shape, dtype=bool)
+    newest_first = np.minimum.accumulate(arrival[:, ::-1], axis=1)[:, ::-1]  # min arrival over slots >= m
+    newer = np.concatenate([newest_first[:, 1:], np.full(arrival[:, :1].shape, T)], axis=1)
+    return (arrival < T) & (arrival < newer)
+
+
+def _loop(params, estimator, eta0, eta_dot0, inputs, progress, row_names, rows, stream, acc, link_out, packets):
     """The numpy reference loop; returns the saved rows' per-step arrays and extras."""
     B, N, T, dt = params.batch, params.n_vehicles, params.n_steps, params.dt
     F = N - 1
@@ -159,11 +188,10 @@ def _loop(params, estimator, eta0, eta_dot0, inputs, progress, row_names, rows, 
     eta, eta_dot = eta0.copy(), eta_dot0.copy()
     W_hat = np.full((B, N, 5, params.controller.centres.shape[0]), params.controller.w0)
     leader0 = np.concatenate([eta[:, 0], eta_dot[:, 0]], -1)
-    est_state = estimator.init(leader0, F)
+    fusion = Fusion(estimator, leader0, F, np.flatnonzero(inputs.broadcast), inputs.received, inputs.noise,
+                    packets["arrival"], inputs.compensate)
     extra_names = tuple(getattr(estimator, "extra_names", ()))
     extra = np.full((R, T, F, len(extra_names)), np.nan) if extra_names else None
-    no_packet = np.zeros((B, F, 10))
-    silent = np.zeros((B, F), dtype=bool)
     offsets = params.offsets
     d_known = None
     hydro = params.plant.hydro
@@ -181,21 +209,15 @@ def _loop(params, estimator, eta0, eta_dot0, inputs, progress, row_names, rows, 
         plan_eta, plan_dot, plan_ddot = (a[plan_rows, k] for a in plan)
         leader = np.concatenate([eta[:, 0], eta_dot[:, 0]], -1)
         is_bc = bool(inputs.broadcast[k])
+        m = int(broadcast_index[k])
         if is_bc and inputs.link is not None:  # channel=acoustic: reception from the range at transmit time
-            m = int(broadcast_index[k])
-            rx, d, snr = inputs.link.decide(m, eta[:, 0, :3], eta[:, 1:, :3])
+            rx, d, snr, delay = inputs.link.decide(m, eta[:, 0, :3], eta[:, 1:, :3])
             inputs.received[:, k] &= rx  # the working copy rollout() made
             link_out["range_m"][:, m], link_out["snr_db"][:, m] = d, snr
-        if is_bc:
-            packet = np.broadcast_to(leader[:, None, :], (B, F, 10))
-            if inputs.noise is not None:
-                packet = packet + inputs.noise[:, broadcast_index[k]]
-            step_in = StepInputs(k, leader, True, inputs.received[:, k], packet)
-        else:
-            step_in = StepInputs(k, leader, False, silent, no_packet)
-        est_state, X_hat = estimator.step(est_state, step_in)
+            packets["delay_s"][:, m], packets["arrival"][:, m] = delay, arrival_steps(k, delay, dt)
+        X_hat = fusion.step(k, leader, m if is_bc else None, m)
         if extra is not None:
-            extra[:, k] = estimator.extras(est_state)[sel]
+            extra[:, k] = estimator.extras(fusion.state)[sel]
 
         # desired states for control: the leader's plan, followers from their estimate (Eq. 30-31, A7)
         des_eta = np.empty((B, N, 5))
@@ -229,9 +251,8 @@ def _loop(params, estimator, eta0, eta_dot0, inputs, progress, row_names, rows, 
         rec["saturated"][:, k] = saturated[sel]
         rec["tau"][:, k] = tau[sel]
         if acc is not None:
-            received_k = inputs.received[:, k] if is_bc else silent
-            update_accumulators(acc, k, dt, after, stream.band, e, d, eta_k[..., :3], saturated, received_k,
-                                last_change[:, k], stream.period)
+            update_accumulators(acc, k, dt, after, stream.band, e, d, eta_k[..., :3], saturated, fusion.fused,
+                                last_change[:, k], stream.period, fusion.stamp)
         if progress is not None and (k % report_every == 0 or k == T - 1):
             progress(k + 1)
 

@@ -225,6 +225,7 @@ def simulate(
         noise=None if noise is None else np.tile(noise[sl], (S, 1, 1, 1)),
         link=None if drawn is None else link.Link(link.budget(cfg.channel), *(np.tile(a[sl], (S, 1, 1))
                                                                               for a in drawn)),
+        delay_s=float(cfg.channel.delay_s), compensate=bool(cfg.kalman.delay_compensation),
     )
     estimator = build_estimator(cfg, names, n, predictor)
     row_names = [f"episode {episodes[b % n]} (estimator {names[b // n]})" for b in range(S * n)]
@@ -266,19 +267,33 @@ def slot_swing(cfg: Config) -> str | None:
             f"the heading)")
 
 
-def link_summary(links: list[dict], names: list[str]) -> dict | None:
-    """channel=acoustic: per estimator and follower, over every episode and broadcast, the realised loss rate, the
-    mean packet SNR [dB] and the mean range at transmit time [m] (None for the other kinds). ``links``: one dict
-    per chunk of ``(estimators, episodes, broadcasts, followers)`` arrays."""
-    if not links:
-        return None
+def link_summary(links: list[dict], names: list[str], table: pd.DataFrame) -> dict:
+    """Per estimator and follower, over every episode and broadcast: ``loss_rate`` (packets not received),
+    ``delay_mean_s`` (stamp to decode, received packets; the fusion uses it rounded up to the control step),
+    ``aoi_mean_s`` and ``aoi_peak_s`` (the mean over episodes of the follower's age of information, MATH §12.5),
+    ``dropped`` (received packets never fused: arrived after a newer one, or after the run ended), and for
+    channel=acoustic ``snr_mean_db`` and ``range_mean_m`` at transmit time (null for the other kinds). ``links``:
+    one dict per chunk of ``(estimators, episodes, broadcasts, followers)`` arrays."""
     cat = {k: np.concatenate([c[k] for c in links], axis=1) for k in links[0]}
     F = cat["received"].shape[-1]
-    return {name: {f"UUV{f + 2}": {"loss_rate": float(1.0 - cat["received"][s, :, :, f].mean()),
-                                   "snr_mean_db": float(np.mean(cat["snr_db"][s, :, :, f])),
-                                   "range_mean_m": float(np.mean(cat["range_m"][s, :, :, f]))}
-                   for f in range(F)}
-            for s, name in enumerate(names)}
+    x = table[table.quantity == "x"]
+    out = {}
+    for s, name in enumerate(names):
+        rows = x[x.estimator == name]
+        per = {}
+        for f in range(F):
+            rx = cat["received"][s, :, :, f]
+            g = rows[rows.vehicle == f + 1]
+            per[f"UUV{f + 2}"] = {
+                "loss_rate": float(1.0 - rx.mean()) if rx.size else None,
+                "delay_mean_s": float(cat["delay_s"][s, :, :, f][rx].mean()) if rx.any() else None,
+                "aoi_mean_s": float(g.aoi_mean_s.mean()), "aoi_peak_s": float(g.aoi_peak_s.mean()),
+                "dropped": int((rx & ~cat["fused"][s, :, :, f]).sum()),
+                "snr_mean_db": float(np.mean(cat["snr_db"][s, :, :, f])) if "snr_db" in cat else None,
+                "range_mean_m": float(np.mean(cat["range_m"][s, :, :, f])) if "range_m" in cat else None,
+            }
+        out[name] = per
+    return out
 
 
 def surface_breaks(table: pd.DataFrame, leader_depth: np.ndarray) -> list[dict]:
@@ -360,9 +375,45 @@ def timeseries_table(rec: Record, names: list[str], E: int, n_save: int, first: 
     cols["broadcast"] = np.tile(rec.broadcast, R * N)
     cols["received"] = received.transpose(order).ravel()
     cols |= plant_columns(rec, rows)
+    cols |= packet_columns(rec, batch_rows)
     for name, v in rec.extras.items():  # per-step estimator outputs (imm_p_<mode>): NaN for the leader, other rows
         cols[name] = np.concatenate([np.full((R, T, 1), np.nan), v[rows]], 2).transpose(order).ravel()
     return pd.DataFrame(cols)
+
+
+def packet_columns(rec: Record, batch_rows: np.ndarray) -> dict[str, np.ndarray]:
+    """The time-series columns of the link for the batch rows ``batch_rows``, in :func:`timeseries_table`'s row
+    order (NaN, or False, on the leader's rows): ``aoi_s``, the follower's age of information t - t_s of the newest
+    packet it fused (MATH §12.5; t = 0 counts as a packet, as in the metrics), and at each broadcast instant the
+    packet stamped there: ``packet_delay_s`` (stamp to decode), ``packet_arrival_t`` (the time it was used from;
+    NaN: not within the run), ``packet_range_m`` and ``packet_snr_db`` (channel=acoustic; NaN otherwise) and
+    ``packet_fused``."""
+    T = rec.t.size
+    R = batch_rows.size
+    pk = {k: v[batch_rows] for k, v in rec.packets.items()}  # (R, P, F)
+    F = pk["arrival"].shape[-1]
+    bsteps = np.flatnonzero(rec.broadcast)
+    stamp = np.zeros((R, T, F), dtype=np.int64)
+    r, m, f = np.nonzero(pk["fused"])
+    np.maximum.at(stamp, (r, pk["arrival"][r, m, f], f), bsteps[m])
+    stamp = np.maximum.accumulate(stamp, axis=1)
+    at = {"aoi_s": rec.t[None, :, None] - rec.t[stamp]}
+    dt = rec.t[1] - rec.t[0] if T > 1 else 0.0
+    arrival_t = np.where(pk["arrival"] < T, np.minimum(pk["arrival"], T) * dt, np.nan)
+    link = rec.link or {}
+    for name, v in (("packet_delay_s", pk["delay_s"]), ("packet_arrival_t", arrival_t),
+                    ("packet_range_m", link["range_m"][batch_rows] if "range_m" in link else None),
+                    ("packet_snr_db", link["snr_db"][batch_rows] if "snr_db" in link else None)):
+        a = np.full((R, T, F), np.nan)
+        if v is not None:
+            a[:, bsteps] = v
+        at[name] = a
+    fused = np.zeros((R, T, F), dtype=bool)
+    fused[:, bsteps] = pk["fused"]
+    order = (0, 2, 1)
+    cols = {name: np.concatenate([np.full((R, T, 1), np.nan), a], 2).transpose(order).ravel() for name, a in at.items()}
+    cols["packet_fused"] = np.concatenate([np.zeros((R, T, 1), bool), fused], 2).transpose(order).ravel()
+    return cols
 
 
 def plant_columns(rec: Record, rows: np.ndarray) -> dict[str, np.ndarray]:
@@ -405,8 +456,8 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
         tables.append(metrics_table(cfg, rec, names, n, first))
         leader_saturated.append(rec.metrics["saturated_fraction"][:n, 0])  # the same in every row
         leader_depth.append(rec.metrics["min_depth_m"][:n, 0])
-        if rec.link is not None:
-            links.append({k: v.reshape(len(names), n, *v.shape[1:]) for k, v in rec.link.items()})
+        packets = {**rec.packets, **(rec.link or {})}
+        links.append({k: v.reshape(len(names), n, *v.shape[1:]) for k, v in packets.items()})
         if first < ev.save_timeseries:
             saved.append((first, n, rec))  # the record holds the saved rows only
         del rec
@@ -430,7 +481,7 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
         "leader": {"saturated_fraction": episode_stats(np.concatenate(leader_saturated)).to_dict(),
                    "min_depth_m": episode_stats(np.concatenate(leader_depth), signed=True).to_dict()},
         "surface_breaks": surface_breaks(table, np.concatenate(leader_depth)),
-        "link": link_summary(links, names),
+        "link": link_summary(links, names, table),
     }
     for b in summary["surface_breaks"]:
         log.warning("evaluate: %s broke the surface in %d of %d episodes (%s; shallowest %.2f m)", b["vehicle"],
