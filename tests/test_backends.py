@@ -229,6 +229,21 @@ def test_kalman_transitions_and_coasting(change):
         assert coasted.any(), "no estimate coasted"
 
 
+@pytest.mark.parametrize("channel,compensate", [
+    (ChannelConfig(loss_rate=0.3, delay_s=0.55, noise=NOISE), True),
+    (replace(BURSTS, delay_s=5.5), True),
+    (ChannelConfig(loss_rate=0.3, delay_s=3.2), False),
+    (ChannelConfig(kind=ChannelKind.acoustic, loss_rate=0.2, source_level_db=95.0), True),
+], ids=["delay", "longer-than-a-period", "naive", "acoustic"])
+def test_delayed_packets(channel, compensate):
+    """Packets that take time (sim.delivery): the fusion at the stamp, its replay when a packet is still in flight
+    at the next broadcast, the naive fusion, and the acoustic link's range-dependent delays."""
+    cfg = config(60.0, names=["ideal", "hold", "kf", "imm"], channel=channel)
+    cfg = replace(cfg, kalman=replace(cfg.kalman, delay_compensation=compensate, max_coast_s=10.0))
+    validate(cfg)
+    assert_equal_runs(cfg)
+
+
 def test_any_thread_count_gives_the_same_numbers(monkeypatch):
     """Three loop threads over 6 rows (blocks of unequal work): equal to numpy, and to one thread bit for bit."""
     from uuvgrukf import runtime
@@ -289,16 +304,22 @@ class Residual:
         return rho, np.full(rho.shape, 2e-3)
 
 
-def gru_config(names, **predictor):
-    cfg = config(60.0, names=names, check=False, channel=ChannelConfig(loss_rate=0.4, noise=NOISE))
+def gru_config(names, channel=ChannelConfig(loss_rate=0.4, noise=NOISE), **predictor):
+    cfg = config(60.0, names=names, check=False, channel=channel)
     cfg = replace(cfg, kalman=replace(cfg.kalman, max_coast_s=12.0),
                   predictor=replace(cfg.predictor, **predictor))
     validate(cfg)
     return cfg
 
 
-def test_next_state_gru_rows_one_predictor_call_per_broadcast():
-    cfg = gru_config(["kf", "gru", "gru_kf"])
+@pytest.mark.parametrize("channel", [ChannelConfig(loss_rate=0.4, noise=NOISE),
+                                     ChannelConfig(loss_rate=0.4, noise=NOISE, delay_s=5.5),
+                                     ChannelConfig(kind=ChannelKind.acoustic, loss_rate=0.4, source_level_db=95.0)],
+                         ids=["no-delay", "delay", "acoustic"])
+def test_next_state_gru_rows_one_predictor_call_per_broadcast(channel):
+    """With delays the predictions are made where a lost slot is fused (its arrival), from the history at its
+    stamp: the same calls in both backends."""
+    cfg = gru_config(["kf", "gru", "gru_kf"], channel=channel)
     fast_p, ref_p = Extrapolating(), Extrapolating()
     fast = evaluate.simulate(replace(cfg, sim=replace(cfg.sim, backend=SimBackend.numba)), show_progress=False,
                              predictor=fast_p)[0]
@@ -312,10 +333,12 @@ def test_next_state_gru_rows_one_predictor_call_per_broadcast():
     assert not [p for p in problems if p], "\n".join(p for p in problems if p)
 
 
-def test_residual_gru_rows():
+@pytest.mark.parametrize("delay_s", [0.0, 0.55], ids=["no-delay", "delay"])
+def test_residual_gru_rows(delay_s):
     from uuvgrukf.config import HistoryKind, PredictorTarget
 
-    cfg = gru_config(["kf", "gru", "gru_kf", "hybrid"], target=PredictorTarget.residual,
+    cfg = gru_config(["kf", "gru", "gru_kf", "hybrid"], ChannelConfig(loss_rate=0.4, noise=NOISE, delay_s=delay_s),
+                     target=PredictorTarget.residual,
                      history=HistoryKind.flagged, horizons_s=[4.0, 8.0, 12.0, 16.0], window=5)
     fast_p, ref_p = Residual(), Residual()
     fast = evaluate.simulate(replace(cfg, sim=replace(cfg.sim, backend=SimBackend.numba)), show_progress=False,
