@@ -147,3 +147,22 @@ def test_a_negative_delay_or_one_on_the_acoustic_link_is_refused():
                ChannelConfig(kind=ChannelKind.acoustic, loss_rate=0.0, delay_s=0.5)):
         with pytest.raises(UserError, match="channel.delay_s"):
             validate(replace(short_config(), channel=ch))
+
+
+def test_a_3_2_s_delay_on_a_lawnmower_leader_costs_kf_little_with_compensation_and_metres_without():
+    """The issue's bound: with 3.2 s from stamp to decode (an 80-bps modem's 32-byte frame), kf fusing at the stamp
+    has at most 0.2x the leader-estimate RMSE of kf fusing as if the packet were current (measured: about 0.02x;
+    the naive estimate lags by U x 3.2 s = 4.8 m)."""
+    from uuvgrukf.config import ScenarioKind
+    from uuvgrukf.stages import evaluate
+
+    rmse = {}
+    for comp in (True, False):
+        cfg = short_config(400.0, channel=ChannelConfig(loss_rate=0.1, delay_s=3.2),
+                           evaluate=replace(EvaluateConfig(), episodes=3, estimators=["kf"], progress=False))
+        cfg = replace(cfg, scenario=replace(cfg.scenario, kind=ScenarioKind.lawnmower),
+                      kalman=replace(cfg.kalman, delay_compensation=comp))
+        validate(cfg)
+        rmse[comp] = evaluate.simulate(cfg, show_progress=False)[0].metrics["estimate_rmse_m"]
+    assert rmse[False].min() > 3.0, rmse[False]  # the lag U x D, about 4.8 m
+    assert rmse[True].mean() <= 0.2 * rmse[False].mean(), (rmse[True], rmse[False])

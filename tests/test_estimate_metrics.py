@@ -259,10 +259,13 @@ def test_estimate_by_age_is_pooled_over_episodes_and_followers(run):
     assert by_age["estimators"]["kf"]["4_8"]["steps"] > 0  # 30 % loss: single losses happen
 
 
-def test_age_of_information_under_bernoulli_loss_matches_the_closed_forms():
-    """MATH §12.5 with no delay (packets are fused at their broadcast instant): for period T and i.i.d. loss p the
-    time-average AoI is T (1 + p) / (2 (1 - p)) and the mean peak T / (1 - p); both within 2 %, and the streamed
-    values equal the post-hoc definition (the two loops agree on them: tests/test_backends.py)."""
+@pytest.mark.parametrize("D", [0.0, 0.5, 3.2])
+def test_age_of_information_under_bernoulli_loss_matches_the_closed_forms(D):
+    """MATH §12.5: for period T, fixed delay D (``channel.delay_s``, a whole number of control steps here) and
+    i.i.d. loss p the time-average AoI is D + T (1 + p) / (2 (1 - p)) and the mean peak D + T / (1 - p); both
+    within 2 %. Without delay the streamed values equal the post-hoc definition on the record (the two loops
+    agree on them: tests/test_backends.py); with it, the mean of the time series' ``aoi_s`` (its own
+    computation, from the packets' arrival steps) equals the streamed mean."""
     from dataclasses import replace
 
     from conftest import short_config
@@ -271,7 +274,7 @@ def test_age_of_information_under_bernoulli_loss_matches_the_closed_forms():
     from uuvgrukf.stages import evaluate
 
     p, T = 0.3, 4.0
-    cfg = short_config(1500.0, channel=ChannelConfig(loss_rate=p),
+    cfg = short_config(1500.0, channel=ChannelConfig(loss_rate=p, delay_s=D),
                        evaluate=replace(EvaluateConfig(), episodes=8, estimators=["hold"], progress=False))
     cfg = replace(cfg, metrics=replace(cfg.metrics, t0_s=0.0))
     validate(cfg)
@@ -279,8 +282,14 @@ def test_age_of_information_under_bernoulli_loss_matches_the_closed_forms():
             for be in (SimBackend.numba,)}
     for rec in runs.values():
         m = rec.metrics
-        assert abs(m["aoi_mean_s"].mean() / (T * (1 + p) / (2 * (1 - p))) - 1) < 0.02, m["aoi_mean_s"].mean()
-        assert abs(m["aoi_peak_s"].mean() / (T / (1 - p)) - 1) < 0.02, m["aoi_peak_s"].mean()
+        assert abs(m["aoi_mean_s"].mean() / (D + T * (1 + p) / (2 * (1 - p))) - 1) < 0.02, m["aoi_mean_s"].mean()
+        assert abs(m["aoi_peak_s"].mean() / (D + T / (1 - p)) - 1) < 0.02, m["aoi_peak_s"].mean()
+        if D > 0:
+            from uuvgrukf.stages.evaluate import packet_columns
+
+            aoi = packet_columns(rec, np.arange(2))["aoi_s"].reshape(2, 3, -1)[:, 1:]  # (rows, followers, T)
+            np.testing.assert_allclose(aoi.mean(-1) + cfg.scenario.dt / 2, m["aoi_mean_s"][:2], rtol=1e-12)
+            continue
         received = np.moveaxis(rec.received & rec.broadcast[None, :, None], 1, 2)  # (B, F, T)
         d = np.zeros(received.shape)
         post = E_.estimate_metrics(rec.t, 0.0, np.zeros((*received.shape, 3)), d, received, np.zeros_like(received))
