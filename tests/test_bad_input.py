@@ -72,6 +72,8 @@ BAD_INPUT = [
     ("evaluate", ["channel=s2c", "channel.spreading=3"], ("channel.spreading",)),
     ("evaluate", ["channel=micromodem_fsk", "channel.packet_bytes=64"],
      ("channel.bitrate_bps", "channel.packet_bytes", "channel.broadcast_period_s")),
+    ("evaluate", ["channel.delay_s=-0.5"], ("channel.delay_s",)),
+    ("evaluate", ["channel=s2c", "channel.delay_s=0.5"], ("channel.delay_s",)),
     # (the reason is named too: an unknown key's Hydra error also names the key)
 ]
 

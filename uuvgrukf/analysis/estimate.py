@@ -18,16 +18,19 @@ Per follower, over the steps with t >= ``metrics.t0_s`` (T_b = ``channel.broadca
   and x, y, z of |e| (the definitions of the comparison's position RMSE and max position error, restricted to the
   phase), ``estimate_rmse_<phase>_m`` and ``estimate_max_<phase>_m`` likewise for d. NaN when the phase has no
   step after t0 (a spiral never manoeuvres).
-- **packet age** a_k = t_k - t_m, t_m the latest step <= k whose broadcast reached the follower; t = 0 counts as a
-  packet (every estimator starts from the true leader state, DESIGN §5). A received step has age 0; one lost
+- **packet age** a_k = t_k - t_m, t_m the stamp of the newest packet the follower has fused by step k (with no
+  delay, the latest step <= k whose broadcast reached it); t = 0 counts as a packet (every estimator starts from
+  the true leader state, DESIGN §5). With no delay a received step has age 0; one lost
   packet brings the age to [4, 8) s. Per age bin ``estimate_rmse_age_<bin>_m`` (NaN when empty) and
   ``estimate_steps_age_<bin>`` (the step count), so that the RMSE pooled over episodes and followers is
   sqrt(sum n rmse² / sum n) (:func:`pooled_rmse`).
 - **age of information** (MATH §12.5): Delta(t) = t - t_m grows at rate 1 between packets and drops at each
-  received one; packets are fused at their broadcast instant here, so on the control grid Delta(t_k) is the
-  packet age a_k, and on [t_k, t_k+1) it is a_k + (t - t_k). ``aoi_mean_s`` is its exact time average over the
-  steps after t0, mean(a_k) + dt/2; ``aoi_peak_s`` the mean over the received steps k >= 1 after t0 of the value
-  just before the update, t_k - t_(previous packet). NaN when no packet arrived after t0.
+  fused one (at its arrival, to the packet's delay), so on the control grid Delta(t_k) is the packet age a_k, and
+  on [t_k, t_k+1) it is a_k + (t - t_k). ``aoi_mean_s`` is its exact time average over the steps after t0,
+  mean(a_k) + dt/2; ``aoi_peak_s`` the mean over the fusing steps k >= 1 after t0 of the value just before the
+  update, t_k - t_(previous stamp). NaN when no packet arrived after t0. The streamed metrics
+  (:mod:`uuvgrukf.analysis.stream`) take the fusing steps and stamps from the loop; the post-hoc
+  :func:`estimate_metrics` takes a ``received`` mask of fusing steps and so assumes no delay (stamp = step).
 
 Shapes: time on the last axis; ``(..., T)`` in, ``(...)`` out.
 """
