@@ -102,6 +102,15 @@ def test_summary_json_reports_the_link_per_estimator_and_follower(tmp_path):
             assert got["loss_rate"] == pytest.approx(1 - rec.link["received"][rows, :, f].mean(), abs=1e-12)
             assert got["snr_mean_db"] == pytest.approx(rec.link["snr_db"][rows, :, f].mean(), rel=1e-12)
             assert got["range_mean_m"] == pytest.approx(rec.link["range_m"][rows, :, f].mean(), rel=1e-12)
+            rx = rec.packets["received"][rows, :, f]
+            delay = rec.packets["delay_s"][rows, :, f]
+            assert got["delay_mean_s"] == (pytest.approx(delay[rx].mean(), rel=1e-12) if rx.any() else None)
+            # T_tx + d/c + T_proc at the range at transmit time
+            b = budget(cfg.channel)
+            np.testing.assert_allclose(delay, b.airtime_s + rec.link["range_m"][rows, :, f] / 1500.0 + 0.05,
+                                       rtol=1e-12)
+            assert got["aoi_mean_s"] == pytest.approx(rec.metrics["aoi_mean_s"][rows, f].mean(), rel=1e-12)
+            assert got["dropped"] == 0 and got["in_flight_at_end"] == 0
 
 
 def test_a_chunk_of_episodes_decides_what_one_batch_does():

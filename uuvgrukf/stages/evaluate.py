@@ -267,11 +267,12 @@ def slot_swing(cfg: Config) -> str | None:
             f"the heading)")
 
 
-def link_summary(links: list[dict], names: list[str], table: pd.DataFrame) -> dict:
+def link_summary(links: list[dict], names: list[str], table: pd.DataFrame, T: int) -> dict:
     """Per estimator and follower, over every episode and broadcast: ``loss_rate`` (packets not received),
     ``delay_mean_s`` (stamp to decode, received packets; the fusion uses it rounded up to the control step),
     ``aoi_mean_s`` and ``aoi_peak_s`` (the mean over episodes of the follower's age of information, MATH §12.5),
-    ``dropped`` (received packets never fused: arrived after a newer one, or after the run ended), and for
+    ``dropped`` (received packets never fused: arrived after a newer one, MATH §12.3), ``in_flight_at_end``
+    (received packets that arrive after the run's last step; a 0.5-s delay leaves none), and for
     channel=acoustic ``snr_mean_db`` and ``range_mean_m`` at transmit time (null for the other kinds). ``links``:
     one dict per chunk of ``(estimators, episodes, broadcasts, followers)`` arrays."""
     cat = {k: np.concatenate([c[k] for c in links], axis=1) for k in links[0]}
@@ -288,7 +289,8 @@ def link_summary(links: list[dict], names: list[str], table: pd.DataFrame) -> di
                 "loss_rate": float(1.0 - rx.mean()) if rx.size else None,
                 "delay_mean_s": float(cat["delay_s"][s, :, :, f][rx].mean()) if rx.any() else None,
                 "aoi_mean_s": float(g.aoi_mean_s.mean()), "aoi_peak_s": float(g.aoi_peak_s.mean()),
-                "dropped": int((rx & ~cat["fused"][s, :, :, f]).sum()),
+                "dropped": int((rx & ~cat["fused"][s, :, :, f] & (cat["arrival"][s, :, :, f] < T)).sum()),
+                "in_flight_at_end": int((rx & (cat["arrival"][s, :, :, f] >= T)).sum()),
                 "snr_mean_db": float(np.mean(cat["snr_db"][s, :, :, f])) if "snr_db" in cat else None,
                 "range_mean_m": float(np.mean(cat["range_m"][s, :, :, f])) if "range_m" in cat else None,
             }
@@ -481,7 +483,7 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
         "leader": {"saturated_fraction": episode_stats(np.concatenate(leader_saturated)).to_dict(),
                    "min_depth_m": episode_stats(np.concatenate(leader_depth), signed=True).to_dict()},
         "surface_breaks": surface_breaks(table, np.concatenate(leader_depth)),
-        "link": link_summary(links, names, table),
+        "link": link_summary(links, names, table, cfg.scenario.n_steps),
     }
     for b in summary["surface_breaks"]:
         log.warning("evaluate: %s broke the surface in %d of %d episodes (%s; shallowest %.2f m)", b["vehicle"],
