@@ -3,11 +3,15 @@ accumulators and the saved record into the tuples :mod:`uuvgrukf.sim.kernels_nb`
 loop.
 
 Estimator state is initialised by the estimators' own ``init`` (numpy) and scattered into row-indexed arrays,
-so both backends start from the same numbers. The loop runs from broadcast instant to broadcast instant when a
-GRU row exists: before each broadcast step the driver asks torch, in ONE batched call, for every row that needs a
-prediction at that step (what it needs is known before the step: the history, the loss mask, the coasting
-counter), writes the predictions where the kernel reads them, and the compiled loop goes on. Without GRU rows the
-loop runs in a few long stretches (for the progress bar).
+so both backends start from the same numbers. The loop runs from stop to stop when a GRU row exists, a stop being
+every broadcast instant and every step where some follower fuses a slot (its arrival, :mod:`uuvgrukf.sim.delivery`):
+before such a step the driver asks torch, in ONE batched call, for every follower that fuses a lost slot there
+(what it needs is known before the step: the history, which changes only when a slot is fused, the loss mask, and
+the coasting counter at the slot's stamp), writes the predictions where the kernel reads them, and the compiled
+loop goes on. On channel=acoustic the driver also stops at every broadcast to decide the reception and the
+arrival steps from the positions then. Otherwise the loop runs in a few long stretches (for the progress bar).
+The kernel keeps, per follower, two saved copies of the estimator's chain state (after the newest fused stamp,
+and the snapshot at the last broadcast) for the fusion at the stamp; see ``kernels_nb.chain_copy``.
 """
 
 from __future__ import annotations

@@ -987,10 +987,22 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
                 if arrival[b, mm, f] == k:
                     ev = mm
             fused[f] = False
-            if ev < 0:
-                follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, corr, predicted, False, gru_z[f],
-                              imm_x, imm_P, imm_nu, imm_mu, imm_old, imm_x0, imm_P0, interact, k, False, False, packet,
-                              leader, out, w, wm, M1, tmp)
+            if ev < 0:  # the hot path, every step: follower_step's silent branch written out (inlined; a call
+                # with this many arrays costs their reference counts, 2.6x the whole loop's time)
+                if code == IDEAL:
+                    for q in range(10):
+                        out[q] = leader[q]
+                elif code == HOLD:
+                    for q in range(10):
+                        out[q] = x[f, q]
+                elif code == IMM:
+                    since[f] = imm_step(EL, K, imm_x[f], imm_P[f], imm_nu[f], imm_mu[f], imm_old[f], imm_x0[f],
+                                        imm_P0[f], since[f], interact[f], k, False, False, packet, out, w, wm, M1, tmp)
+                    interact[f] = False
+                else:
+                    since[f], count[f] = kalman_step(EL, K, code, mode, x[f], P[f], nu[f], since[f], count[f],
+                                                     hist[f], flags[f], corr[f], predicted[f], False, gru_z[f], k,
+                                                     False, False, packet, out, w, wm, M1, tmp)
             else:
                 km = bstep[ev]
                 rx = received[b, km, f]
