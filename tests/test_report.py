@@ -26,9 +26,10 @@ RUN_FIGURES = {
     "fig8_ideal_errors.png", "fig9_trajectories_2d.png", "fig10_trajectories_3d.png",
     "fig11_gru_vs_gru_kf_uuv2.png", "fig11_gru_vs_gru_kf_uuv3.png", "leader_estimate.png",
     "estimate_by_age.png",  # the spiral never manoeuvres (no onset figure); nominal spiral: Fig. 9 shows the plan
+    "aoi_distribution.png",  # the Link section's, for every channel kind (the link budget: channel=acoustic only)
 }
 SWEEP_FIGURES = {f"sweep_{name}.png" for name in SWEEP_METRICS} | {"estimate_by_age.png"}
-RUN_TABLES = {"claims.csv", "comparison.csv", "by_kind.csv", "estimate_by_age.csv"}
+RUN_TABLES = {"claims.csv", "comparison.csv", "by_kind.csv", "estimate_by_age.csv", "link.csv"}
 
 
 def _ok(proc) -> None:
@@ -114,8 +115,9 @@ def test_run_report_writes_every_table_and_figure(run_report_dir):
     html = (out / "report.html").read_text()
     assert html.count('<img src="data:image/png;base64,') == len(RUN_FIGURES)  # self-contained
     assert "figures/" not in html.split("<h2>Files</h2>")[0]
-    # claims, the comparison (formation, leader estimate, phases), paired differences, RMSE by packet age
-    assert html.count("<table>") == 6 and "<th>estimator</th>" in html and "<td>gru_kf</td>" in html
+    # the link, claims, the comparison (formation, leader estimate, phases), paired differences, RMSE by packet age
+    assert html.count("<table>") == 7 and "<th>estimator</th>" in html and "<td>gru_kf</td>" in html
+    assert "<h2>Link</h2>" in html and "Acoustic link budget" not in html  # bernoulli: no link budget
     assert "<h2>Paper claims (MATH §10)</h2>" in html and "<strong>agree</strong>" in html
     assert not list(out.rglob("*.tmp")) and not list(out.rglob("*.partial"))  # nothing half-written left
     assert not [p.name for p in out.parent.iterdir() if p.name.startswith(".report")]
@@ -145,11 +147,12 @@ def test_comparison_csv_matches_the_run_metrics(work, run_report_dir):
     assert summary["comparison"]["ideal"]["realised_loss_rate"] is None
     md = (run_report_dir / "report.md").read_text()
     lines = md.splitlines()
-    header = next(ln for ln in lines if ln.startswith("| estimator | max abs position error"))
-    loss = [c.strip() for c in header.split("|")].index("realised loss rate")
+    at = next(i for i, ln in enumerate(lines) if ln.startswith("| estimator | max abs position error"))
+    loss = [c.strip() for c in lines[at].split("|")].index("realised loss rate")
 
-    def cell(estimator):  # the loss-rate cell of the estimator's row in the formation table
-        return [c.strip() for c in next(ln for ln in lines if ln.startswith(f"| {estimator} |")).split("|")][loss]
+    def cell(estimator):  # the loss-rate cell of the estimator's row in the formation table (not the link table's)
+        row = next(ln for ln in lines[at:] if ln.startswith(f"| {estimator} |"))
+        return [c.strip() for c in row.split("|")][loss]
 
     assert cell("ideal") == "–" and cell("kf") != "–"
     assert f"**realised loss rate** {cell('kf')} (mean over followers" in md
@@ -241,7 +244,10 @@ def test_missing_estimators_are_not_measured_and_their_figures_skipped(work, tmp
     md = run_report([run], None).read_text()
     claims = pd.read_csv(run / "report" / "tables" / "claims.csv", dtype={"row": str}).set_index("row")
     assert (claims.loc[[c.row for c in CLAIMS], "verdict"] == "not measured").all()
-    assert {p.name for p in (run / "report" / "figures").iterdir()} == {"leader_estimate.png", "estimate_by_age.png"}
+    assert {p.name for p in (run / "report" / "figures").iterdir()} == {"leader_estimate.png", "estimate_by_age.png",
+                                                                       "aoi_distribution.png"}
+    link = pd.read_csv(run / "report" / "tables" / "link.csv")  # the run's estimators only, not the summary's all
+    assert set(link["estimator"]) == {"kf"} and len(link) == 2
     assert "Figs. 8, 9 and 10: estimator ideal not in this run" in md and "Fig. 11: needs" in md
 
 

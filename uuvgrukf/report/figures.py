@@ -1,5 +1,6 @@
 """Report figures (MATH §10: Figs. 8-11, the leader estimate, metric-vs-parameter sweeps; issue 10: the
-leader-estimate error by packet age and around manoeuvre onsets, the leader's plans).
+leader-estimate error by packet age and around manoeuvre onsets, the leader's plans; issue 18: the acoustic link
+budget against the realised loss, the age-of-information distribution).
 
 Plain arrays in, one PNG out, written atomically. matplotlib is imported inside the functions (object API,
 Agg canvas, no pyplot state) so that importing this module and ``uuvgrukf --help`` stay fast.
@@ -160,9 +161,15 @@ def _row(n: int, width: float, height: float, rows: int = 1):
     return fig, np.asarray(fig.subplots(rows, n, sharey="row", squeeze=False))
 
 
-def _legend_and_title(fig, ax, title: str) -> None:
-    """The title at the top left, the legend of ``ax`` in a row under it."""
+def _legend_and_title(fig, ax, title: str, more: Sequence = ()) -> None:
+    """The title at the top left, the legend of ``ax`` (and of the axes ``more``, each label once) in a row under
+    it."""
     handles, labels = ax.get_legend_handles_labels()
+    for other in more:
+        for h, label in zip(*other.get_legend_handles_labels(), strict=True):
+            if label not in labels:
+                handles.append(h)
+                labels.append(label)
     fig.suptitle(title, fontsize=11, x=0.01, y=0.995, ha="left", va="top")
     fig.legend(handles, labels, loc="upper left", bbox_to_anchor=(0.0, 1 - 0.3 / fig.get_figheight()),
                ncols=min(len(labels), 6), fontsize=8, frameon=False)
@@ -272,4 +279,51 @@ def sweep_metric(path: Path, panels: Sequence[tuple[str, Sequence[tuple[str, str
         axes[0, 0].set_title(title, fontsize=10)
     else:
         _legend_and_title(fig, axes[0, 0], title)
+    return _save(fig, path)
+
+
+def link_budget(path: Path, r: np.ndarray, per: np.ndarray, per_faded: np.ndarray | None,
+                points: Sequence[tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray]], title: str) -> Path:
+    """PER against range of an acoustic link budget: ``r`` (R,) [m] on a log axis, ``per`` (R,) the PER of the
+    mean SNR (solid), ``per_faded`` (R,) its average over the fading (dashed; None without fading); ``points``
+    (estimator, mean range (n,), realised loss (n,), low (n,), high (n,)) per range bin, with its 95 % interval."""
+    fig = _figure(7.5, 4.8, left=0.1, right=0.97, bottom=0.12, top=0.9)
+    ax = fig.subplots()
+    ax.plot(r, per, color="0.15", linewidth=1.3, label="closed form, PER of the mean SNR")
+    if per_faded is not None:
+        ax.plot(r, per_faded, color="0.15", linewidth=1.1, linestyle="--", label="closed form, mean over the fading")
+    for i, (est, x, loss, lo, hi) in enumerate(points):
+        color = ESTIMATOR_COLORS.get(est, f"C{i % 10}")
+        ax.errorbar(x, loss, yerr=np.stack([loss - lo, hi - loss]), fmt="o", markersize=4, capsize=2.5,
+                    linewidth=0.9, color=color, label=f"realised loss, {est}")
+    ax.set_xscale("log")
+    ax.set_ylim(-0.03, 1.03)
+    ax.set_xlabel("range at transmit time [m]")
+    ax.set_ylabel("packet loss")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, loc="center left")
+    ax.set_title(title, fontsize=10)
+    return _save(fig, path)
+
+
+def aoi_distribution(path: Path, panels: Sequence[tuple[str, Sequence[tuple[str, str | None, np.ndarray, np.ndarray]],
+                     tuple[float, float] | None]], title: str) -> Path:
+    """Age-of-information distribution, one panel per (title, curves, closed forms): a curve is (label, estimator
+    or None (drawn in black), bin edges (n + 1,) [s], density (n,) [1/s]) as a step line on a log axis; the
+    closed forms (mean, mean peak) [s], when given, as dashed and dotted vertical lines."""
+    fig, axes = _row(len(panels), 5.5, 4.2)
+    for ax, (name, curves, closed) in zip(axes[0], panels, strict=True):
+        for i, (label, est, edges, density) in enumerate(curves):
+            color = "0.1" if est is None else ESTIMATOR_COLORS.get(est, f"C{i % 10}")
+            ax.stairs(_positive(density), edges, color=color, linewidth=1.1, label=label)
+        if closed is not None:
+            ax.axvline(closed[0], color="0.3", linewidth=0.9, linestyle="--", label="closed form, mean AoI")
+            ax.axvline(closed[1], color="0.3", linewidth=0.9, linestyle=":", label="closed form, mean peak AoI")
+        ax.set_yscale("log")
+        ax.set_xlabel("age of information [s]", fontsize=8)
+        ax.set_title(name, fontsize=9)
+        ax.grid(alpha=0.3, which="both")
+        ax.tick_params(labelsize=7, which="both")
+    axes[0, 0].set_ylabel("fraction of time per second [1/s]", fontsize=8)
+    _legend_and_title(fig, axes[0, 0], title, axes[0, 1:])
     return _save(fig, path)

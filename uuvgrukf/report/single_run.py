@@ -1,5 +1,6 @@
-"""The single-run report: how the run was made, the paper claims, the estimator comparison, the figures; for a run
-of the residual GRU design (``predictor=residual``), its gains and training in place of the paper's R_gru."""
+"""The single-run report: how the run was made, the link (:mod:`uuvgrukf.report.link`), the paper claims, the
+estimator comparison, the figures; for a run of the residual GRU design (``predictor=residual``), its gains and
+training in place of the paper's R_gru."""
 
 from __future__ import annotations
 
@@ -9,8 +10,9 @@ from uuvgrukf import __version__
 from uuvgrukf.analysis.metrics import QUANTITIES
 from uuvgrukf.analysis.stats import LINK_FREE
 from uuvgrukf.config import GRU_ESTIMATORS
+from uuvgrukf.kernels import acoustic
 from uuvgrukf.report import claims as C
-from uuvgrukf.report import figure_data, kinds, output, tables
+from uuvgrukf.report import figure_data, kinds, link, output, tables
 from uuvgrukf.report.document import Doc, fmt, fmt_stats
 from uuvgrukf.report.load import Job, Run, read_model_card, read_timeseries
 
@@ -58,6 +60,23 @@ def _plant_text(run: Run) -> str:
     return text + f"; simulation backend `{run.backend or 'not recorded'}`"
 
 
+def _timing_text(ch: dict, dt: float, compensate: object) -> str:
+    """When a packet is fused after its stamp, and how (MATH §12.2-12.3)."""
+    fuse = ("fused at its stamp (kalman.delay_compensation=true)" if compensate is not False
+            else "fused as if measured at its arrival (kalman.delay_compensation=false, the naive treatment)")
+    if ch.get("kind") == "acoustic":
+        airtime = acoustic.airtime_s(ch.get("packet_bytes"), ch.get("header_bytes"), ch.get("bitrate_bps"),
+                                     ch.get("preamble_s"))
+        return (f"; each packet decoded T_tx + d/c + T_proc after its stamp (T_tx = {fmt(airtime)} s, T_proc = "
+                f"{ch.get('processing_s')} s, c = {ch.get('sound_speed_mps')} m/s) and used from the first control "
+                f"step at or after that, {fuse}")
+    delay = float(ch.get("delay_s") or 0.0)
+    if not delay:
+        return "; packets used at their broadcast instant (channel.delay_s = 0)"
+    return (f"; fixed delay channel.delay_s = {delay:g} s, used from D = {link.used_delay_s(delay, dt):g} s after "
+            f"the stamp (rounded up to the control step), {fuse}")
+
+
 def _channel_text(ch: dict) -> str:
     kind = ch.get("kind")
     if kind == "none":
@@ -90,6 +109,8 @@ def _deviations(run: Run) -> list[str]:
     ch = cfg.get("channel") or {}
     if ch.get("kind") != "bernoulli" or abs(float(ch.get("loss_rate", 0.1)) - 0.1) > 1e-12:
         out.append(f"channel {ch.get('kind')} at loss rate {ch.get('loss_rate')} (paper: Bernoulli 10 %)")
+    if float(ch.get("delay_s") or 0.0) > 0 or ch.get("kind") == "acoustic":
+        out.append("packets take time to arrive (paper: used at the broadcast instant)")
     if abs(float(ch.get("broadcast_period_s", 4.0)) - 4.0) > 1e-12:
         out.append(f"broadcast period {ch.get('broadcast_period_s')} s (paper 4 s)")
     if ch.get("noise"):
@@ -110,6 +131,7 @@ def _loss_text(run: Run, comparison: dict) -> str:
 
 def _header(doc: Doc, run: Run, comparison: dict, card: dict | None, card_where: str) -> None:
     s, cfg, m = run.summary, run.config, run.config["metrics"]
+    ch, kalman = s.get("channel") or cfg.get("channel") or {}, cfg.get("kalman") or {}
     gru_used = bool(set(GRU_ESTIMATORS) & set(run.estimators))
     doc.ul([
         f"results of uuvgrukf {s.get('version')} (report by {__version__}), seed {s.get('seed')}, "
@@ -122,7 +144,7 @@ def _header(doc: Doc, run: Run, comparison: dict, card: dict | None, card_where:
            if run.predictor_design == "residual" else ""),
         f"plant: {_plant_text(run)}",
         f"overrides: {' '.join(f'`{o}`' for o in run.overrides) or 'none'}",
-        f"channel: {_channel_text(s.get('channel') or cfg.get('channel') or {})}; "
+        f"channel: {_channel_text(ch)}{_timing_text(ch, float(s.get('dt')), kalman.get('delay_compensation'))}; "
         f"**realised loss rate** {_loss_text(run, comparison)}",
         f"KF transition: `{s.get('transition')}`; GRU features: `{s.get('features')}`",
         f"R_gru: {rgru_text(card, s)}" + (f" — `{card_where}`" if card else f" — {card_where}")
@@ -192,14 +214,7 @@ def report_run(run: Run, target: Path) -> Path:
         _header(doc, run, comparison, card, card_where)
 
         m = run.config["metrics"]
-        if run.summary.get("link"):
-            doc.h(2, "Acoustic link")
-            doc.p("Per estimator and follower over every episode and broadcast (`tables/link.csv`): the loss comes "
-                  "from each packet's link budget at the range between the two vehicles at transmit time, so an "
-                  "estimator that holds its followers farther off loses more.")
-            table = tables.link_table(run.summary)
-            outs.table(table)
-            doc.table(table)
+        link.write(doc, outs, run)
         if run.predictor_design == "residual":
             _residual(doc, outs, run, card, card_where)
         doc.h(2, "Paper claims (MATH §10)")

@@ -14,7 +14,7 @@ import pandas as pd
 
 from uuvgrukf.analysis.estimate import AGE_BINS, age_label
 from uuvgrukf.analysis.metrics import QUANTITIES
-from uuvgrukf.analysis.stats import COMPARISON, PAIRED, REFERENCE, EpisodeStats
+from uuvgrukf.analysis.stats import COMPARISON, LINK_FREE, PAIRED, REFERENCE, EpisodeStats
 from uuvgrukf.config import GRU_ESTIMATORS
 from uuvgrukf.report.claims import TRAINING, ClaimResult
 from uuvgrukf.report.document import fmt, fmt_stats
@@ -205,19 +205,56 @@ def residual_table(summary: Mapping, card: Mapping | None) -> Table:
         *((f"validation RMSE {w} [m]", number(f"validation_rmse_{w}_m")) for w in VALIDATION)])
 
 
-def link_table(summary: Mapping) -> Table:
-    """``tables/link.csv``: summary.json's ``"link"`` (channel=acoustic), one row per estimator and follower."""
-    rows = [{"estimator": est, "follower": f, **vals} for est, by in (summary.get("link") or {}).items()
-            for f, vals in by.items()]
-    frame = pd.DataFrame(rows, columns=["estimator", "follower", "loss_rate", "snr_mean_db", "range_mean_m"])
+LINK_COLUMNS = ("loss_rate", "delay_mean_s", "dropped", "aoi_mean_s", "aoi_peak_s", "snr_mean_db", "range_mean_m")
+AoIClosedForm = Callable[[float], tuple[float, float]]  # realised loss p -> (mean AoI, mean peak AoI) [s]
+
+
+def link_frame(summary: Mapping, closed: AoIClosedForm | None = None,
+               estimators: Sequence[str] | None = None) -> pd.DataFrame:
+    """summary.json's ``"link"``, one row per estimator that uses the link (of ``estimators``, default all) and
+    follower: :data:`LINK_COLUMNS`, and ``aoi_mean_closed_s``, ``aoi_peak_closed_s`` from ``closed`` at the row's
+    realised loss rate (empty when ``closed`` is None: the loss is not i.i.d.)."""
+    rows = []
+    for est, by in (summary.get("link") or {}).items():
+        if est in LINK_FREE or (estimators is not None and est not in estimators):
+            continue
+        for f, vals in by.items():
+            row = {"estimator": est, "follower": f, **{c: vals.get(c) for c in LINK_COLUMNS}}
+            p = _number(vals.get("loss_rate"))
+            mean, peak = closed(p) if closed is not None and p is not None and p < 1 else (None, None)
+            rows.append(row | {"aoi_mean_closed_s": mean, "aoi_peak_closed_s": peak})
+    names = ["estimator", "follower", *LINK_COLUMNS, "aoi_mean_closed_s", "aoi_peak_closed_s"]
+    frame = pd.DataFrame(rows, columns=names)
+    floats = [c for c in names[2:] if c != "dropped"]
+    return frame.astype({c: float for c in floats} | {"dropped": "Int64"})
+
+
+def _number(v: object) -> float | None:
+    return None if _missing(v) else float(v)
+
+
+def link_table(summary: Mapping, closed: AoIClosedForm | None = None,
+               estimators: Sequence[str] | None = None) -> Table:
+    """``tables/link.csv``: :func:`link_frame`; the document shows the closed forms only where there are some and
+    the SNR and range only for channel=acoustic (null otherwise)."""
+    frame = link_frame(summary, closed, estimators)
 
     def number(column: str) -> Cell:
         return lambda row: fmt(row[column])
 
-    return Table("link", frame, [("estimator", text("estimator")), ("follower", text("follower")),
-                                 ("realised loss rate", number("loss_rate")),
-                                 ("mean packet SNR [dB]", number("snr_mean_db")),
-                                 ("mean range at transmit time [m]", number("range_mean_m"))])
+    columns: list[tuple[str, Cell]] = [
+        ("estimator", text("estimator")), ("follower", text("follower")),
+        ("realised loss rate", number("loss_rate")), ("mean delay [s]", number("delay_mean_s")),
+        ("dropped", text("dropped")), ("mean AoI [s]", number("aoi_mean_s"))]
+    if closed is not None:
+        columns.append(("closed form [s]", number("aoi_mean_closed_s")))
+    columns.append(("mean peak AoI [s]", number("aoi_peak_s")))
+    if closed is not None:
+        columns.append(("closed form [s]", number("aoi_peak_closed_s")))
+    if frame["snr_mean_db"].notna().any():
+        columns += [("mean packet SNR [dB]", number("snr_mean_db")),
+                    ("mean range at transmit time [m]", number("range_mean_m"))]
+    return Table("link", frame, columns)
 
 
 def paper_text(r: ClaimResult) -> str:
