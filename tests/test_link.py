@@ -94,7 +94,7 @@ def test_summary_json_reports_the_link_per_estimator_and_follower(tmp_path):
     from uuvgrukf.report import run_report
 
     md = run_report([tmp_path / "run"]).read_text()
-    assert "- channel: acoustic link budget" in md and "## Acoustic link" in md
+    assert "- channel: acoustic link budget" in md and "\n## Link\n" in md
     assert (tmp_path / "run" / "report" / "tables" / "link.csv").read_text().count("\n") == 5  # header + 4 rows
     for s, name in enumerate(("hold", "kf")):  # rows: hold episodes 0-1, then kf episodes 0-1
         for f in range(2):

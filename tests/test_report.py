@@ -17,6 +17,7 @@ import pytest
 from conftest import assert_user_error, run_cli
 from matplotlib.image import imread
 
+from uuvgrukf.analysis import estimate
 from uuvgrukf.analysis import metrics as mf
 from uuvgrukf.errors import UserError
 from uuvgrukf.report import CLAIMS, figure_data, manoeuvres, run_report
@@ -491,8 +492,10 @@ def _saved(T: int, changes: list[int], every: int) -> manoeuvres.Saved:
     k = np.arange(T, dtype=float)
     change = np.zeros((1, T), bool)
     change[0, changes] = True
+    received = (np.arange(T) % every == 0)[None, None]
     return manoeuvres.Saved(episodes=np.array([0]), t=k, leader=np.zeros((1, T, 3)), d=k[None, None],
-                            pos=2 * k[None, None], received=(np.arange(T) % every == 0)[None, None], change=change)
+                            pos=2 * k[None, None], received=received, aoi=estimate.packet_age(k, received),
+                            change=change)
 
 
 def test_the_onset_figure_averages_windows_around_each_change():

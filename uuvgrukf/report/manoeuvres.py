@@ -21,7 +21,7 @@ from uuvgrukf.report import figures
 from uuvgrukf.report.figure_data import Plot
 
 COLUMNS = ("episode", "estimator", "vehicle", "t", "x", "y", "z", "hat_x", "hat_y", "hat_z", "e_x", "e_y", "e_z",
-           "yaw_cmd", "dive_cmd", "received")  # what these figures read from timeseries.parquet
+           "yaw_cmd", "dive_cmd", "received", "aoi_s")  # what these figures read from timeseries.parquet
 AGE_STEP_S = 1.0  # width of the packet-age bins of the figure [s]
 MIN_SAMPLES = 20  # a bin with fewer steps is not drawn
 ONSET_WINDOW_S = (-8.0, 32.0)  # time relative to a manoeuvre onset [s]
@@ -39,6 +39,7 @@ class Saved:
     d: np.ndarray  # (E, F, T) leader-estimate error (3-D)
     pos: np.ndarray  # (E, F, T) follower position error (3-D)
     received: np.ndarray  # (E, F, T)
+    aoi: np.ndarray  # (E, F, T) age of information: t - the stamp of the newest packet fused
     change: np.ndarray  # (E, T) commanded-rate changes
 
 
@@ -60,6 +61,7 @@ def saved_arrays(ts: pd.DataFrame) -> dict[str, Saved]:
             episodes=episodes, t=g["t"].to_numpy(float)[:T], leader=pos[:, 0],
             d=estimate.distance(hat[:, 1:], pos[:, :1]), pos=np.linalg.norm(err[:, 1:], axis=-1),
             received=g["received"].to_numpy(bool).reshape(E, N, T)[:, 1:],
+            aoi=g["aoi_s"].to_numpy(float).reshape(E, N, T)[:, 1:],
             change=estimate.changes(cmd[..., 0], cmd[..., 1]),
         )
     return out
@@ -77,9 +79,10 @@ class Curves:
 
 
 def age_curve(s: Saved, t0: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Median and 5-95 % of d per packet-age bin of :data:`AGE_STEP_S` (bins with >= MIN_SAMPLES steps)."""
+    """Median and 5-95 % of d per packet-age bin of :data:`AGE_STEP_S` (bins with >= MIN_SAMPLES steps); the age is
+    the age of information (with a delay, a packet counts from its stamp once it is fused, not at its broadcast)."""
     after = s.t >= t0 - estimate.TOL
-    age = estimate.packet_age(s.t, s.received)[..., after].ravel()
+    age = s.aoi[..., after].ravel()
     d = s.d[..., after].ravel()
     idx = np.floor((age + estimate.TOL) / AGE_STEP_S).astype(int)
     rows = []
