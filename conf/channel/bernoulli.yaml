@@ -25,3 +25,9 @@ lognormal_db: 0.0     # sigma [dB]; 0 = off
 min_per: 0.0          # PER floor in [0, 1)
 sound_speed_mps: 1500.0  # c [m/s]
 detect_snr_db: null   # [dB]; null = the PER alone decides
+# the shared medium (issue 19, uuvgrukf/sim/medium.py): who transmits and when
+mac: leader_only      # leader_only (the paper) | aloha | tdma: every vehicle sends its state each period
+jitter_s: null        # aloha: a follower's offset is uniform on [0, jitter_s) per frame; null: the whole period
+slot_s: auto          # tdma: slot length [s], leader first, then the followers; auto: T_tx + d_max/c + guard_s
+guard_s: 0.02         # tdma: guard [s] in the slot rule (MATH §12.4, DESERT uwtdma)
+relay: false          # aloha / tdma: each follower's packet carries the newest leader packet it holds

@@ -35,6 +35,15 @@ class Fading(enum.Enum):
     rician = "rician"
 
 
+class MacKind(enum.Enum):
+    """Who transmits (MATH §12.4, issue 19): the leader alone (the paper's link), or every vehicle, its own state
+    each broadcast period, at a random offset (unslotted ``aloha``) or in its own slot of a frame (``tdma``)."""
+
+    leader_only = "leader_only"
+    aloha = "aloha"
+    tdma = "tdma"
+
+
 @dataclass(frozen=True)
 class ChannelConfig:
     kind: ChannelKind = ChannelKind.bernoulli
@@ -65,6 +74,13 @@ class ChannelConfig:
     # the other kinds: a fixed stamp-to-decode delay [s] (0: fused at the broadcast instant, the paper's link);
     # kind=acoustic computes its own, T_tx + d/c + T_proc, and refuses a non-zero delay_s
     delay_s: float = 0.0
+    # the shared medium (uuvgrukf.sim.medium): who transmits; under aloha / tdma every packet's timing is T_tx + d/c
+    # + T_proc and the half-duplex and collision rules apply at every receiver
+    mac: MacKind = MacKind.leader_only
+    jitter_s: float | None = None  # aloha: each follower's offset is uniform on [0, jitter_s) per frame; null: the period
+    slot_s: float | str = "auto"  # tdma: slot length [s] (leader first, then the followers); auto: T_tx + d_max/c + guard
+    guard_s: float = 0.02  # tdma: the guard in the slot rule [s] (MATH §12.4)
+    relay: bool = False  # aloha / tdma: each follower's packet carries the newest leader packet it holds
 
     @property
     def airtime_s(self) -> float:
@@ -97,8 +113,20 @@ class ChannelConfig:
         require(self.kind is not ChannelKind.acoustic or self.delay_s == 0,
                 f"channel.delay_s={self.delay_s:g}: channel=acoustic computes each packet's delay from its airtime, "
                 f"range and channel.processing_s; set channel.delay_s=0 (or use channel.processing_s)")
+        if self.mac is not MacKind.leader_only:
+            require(self.delay_s == 0, f"channel.delay_s={self.delay_s:g} with channel.mac={self.mac.value}: on a "
+                    f"shared medium every packet takes T_tx + d/c + T_proc; set channel.delay_s=0")
+            require(self.kind is not ChannelKind.none,
+                    f"channel.mac={self.mac.value} needs a channel that can lose packets (channel.kind=none)")
+        require(self.jitter_s is None or (math.isfinite(self.jitter_s) and 0 < self.jitter_s <= self.broadcast_period_s),
+                f"channel.jitter_s must be in (0, channel.broadcast_period_s] or null, got {self.jitter_s}")
+        require(self.slot_s == "auto" or (isinstance(self.slot_s, float) and self.slot_s > 0),
+                f"channel.slot_s must be a positive number of seconds or auto, got {self.slot_s!r}")
+        require(self.guard_s >= 0, f"channel.guard_s must be >= 0, got {self.guard_s}")
+        require(not self.relay or self.mac is not MacKind.leader_only,
+                "channel.relay=true needs followers that transmit: set channel.mac=aloha or channel.mac=tdma")
         require(0.0 <= self.min_per < 1.0, f"channel.min_per must be in [0, 1), got {self.min_per}")
-        if self.kind is ChannelKind.acoustic:
+        if self.kind is ChannelKind.acoustic or self.mac is not MacKind.leader_only:
             require(self.airtime_s <= self.broadcast_period_s,
                     f"channel.packet_bytes={self.packet_bytes} (+ channel.header_bytes={self.header_bytes}) at "
                     f"channel.bitrate_bps={self.bitrate_bps:g} takes {self.airtime_s:.4g} s on the air (channel."

@@ -12,7 +12,7 @@ import enum
 import math
 from dataclasses import dataclass, field
 
-from uuvgrukf.config.channel import ChannelConfig, ChannelKind, Fading, Modulation  # noqa: F401 (re-exported)
+from uuvgrukf.config.channel import ChannelConfig, ChannelKind, Fading, MacKind, Modulation  # noqa: F401 (re-exported)
 from uuvgrukf.config.learning import PredictorConfig, TrainConfig
 from uuvgrukf.config.rules import require, require_positive, require_range
 from uuvgrukf.config.scenario import ScenarioConfig

@@ -6,6 +6,7 @@ sees a ``DictConfig``.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import enum
 import math
@@ -24,7 +25,10 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
         args = [a for a in typing.get_args(tp) if a is not type(None)]
         if value is None:
             return None
-        return _convert(args[0], value, key)
+        for a in args[:-1]:  # float | str: the first type the value converts to
+            with contextlib.suppress(UserError):
+                return _convert(a, value, key)
+        return _convert(args[-1], value, key)
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
             raise UserError(f"{key}: expected a group of keys, got {value!r}")

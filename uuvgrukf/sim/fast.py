@@ -35,7 +35,8 @@ from uuvgrukf.kernels.hydro import linearising_tau
 from uuvgrukf.kernels.kalman import transition_matrix
 from uuvgrukf.sim import kernels_nb as nb
 from uuvgrukf.sim.kernels_nb import Est
-from uuvgrukf.sim.delivery import arrival_steps, events
+from uuvgrukf.sim.delivery import events
+from uuvgrukf.sim.medium import decide_frame
 from uuvgrukf.sim.params import SimParams
 
 Sim = namedtuple("Sim", "dt T N F first_after tol age_edges band last_change period plan_rows plan_eta plan_dot "
@@ -93,7 +94,7 @@ class Prepared:
 
     def __init__(self, params: SimParams, estimator, eta0: np.ndarray, eta_dot0: np.ndarray, inputs,
                  save_rows: np.ndarray, stream, acc: dict | None, link_out: dict | None = None,
-                 packets: dict | None = None) -> None:
+                 packets: dict | None = None, medium_out: dict | None = None) -> None:
         why = supports(estimator)
         if why is not None:
             raise UnsupportedError(why)
@@ -158,6 +159,8 @@ class Prepared:
                              _c(np.flatnonzero(inputs.broadcast), np.int64))
         self.acc_dict = acc
         self.link, self.link_out = inputs.link, link_out
+        self.medium, self.medium_out = inputs.medium, medium_out
+        self.decides = inputs.link is not None or inputs.medium is not None  # reception decided at each broadcast
         from uuvgrukf.analysis.stream import new
 
         acc = acc if acc is not None else new(1, F, N)
@@ -294,12 +297,9 @@ class Prepared:
         """channel=acoustic: reception at broadcast step k from the positions at t_k (the function the numpy loop
         calls, :meth:`uuvgrukf.sim.link.Link.decide`), into the mask and the arrival steps the kernel reads."""
         m = int(self.inputs.bindex[k])
-        eta = self.state.eta
-        rx, d, snr, delay = self.link.decide(m, eta[:, 0, :3], eta[:, 1:, :3])
-        self.inputs.received[:, k] &= rx
-        self.link_out["range_m"][:, m], self.link_out["snr_db"][:, m] = d, snr
-        self.packets["delay_s"][:, m] = delay
-        self.inputs.arrival[:, m, :self.F] = arrival_steps(k, delay, self.est_k.dt)
+        decide_frame(self.link, self.medium, m, k, self.est_k.dt, self.state.eta[..., :3], self.inputs.received,
+                     self.link_out, self.packets, self.medium_out)
+        self.inputs.arrival[:, m, :self.F] = self.packets["arrival"][:, m]
 
     def before_events(self, k: int) -> None:
         """Predictions for every follower that fuses a lost slot at step k (one predictor call per family), from its
@@ -345,7 +345,7 @@ class Prepared:
                 self.acc, self.rec)
         bsteps = [int(k) for k in self.inputs.bstep]
         stops = {0, T, *range(0, T, max(1, T // 20))}
-        if self.hooks or self.link is not None:
+        if self.hooks or self.decides:
             stops.update(bsteps)
         if self.hooks:
             stops.update(int(a) for a in np.unique(self.inputs.arrival) if a < T)
@@ -361,7 +361,7 @@ class Prepared:
         try:
             a = heapq.heappop(heap)
             while a < T:
-                if self.link is not None and self.inputs.broadcast[a]:
+                if self.decides and self.inputs.broadcast[a]:
                     self.decide_link(a)
                     if self.hooks:
                         m = int(self.inputs.bindex[a])

@@ -27,6 +27,7 @@ from uuvgrukf.kernels.hydro import linearising_tau
 from uuvgrukf.kernels.plant import advance
 from uuvgrukf.sim.delivery import Fusion, arrival_steps
 from uuvgrukf.sim.link import Link
+from uuvgrukf.sim.medium import Medium, decide_frame
 from uuvgrukf.sim.params import SimParams
 
 
@@ -41,6 +42,7 @@ class RolloutInputs:
     noise: np.ndarray | None = None  # (B, M, F, 10) positioning noise added to each broadcast, or None
     link: Link | None = None  # channel=acoustic: reception also decided in the loop (uuvgrukf.sim.link)
     delay_s: float = 0.0  # the other kinds: a fixed stamp-to-decode delay (acoustic: the link's own)
+    medium: Medium | None = None  # channel.mac=aloha|tdma: every vehicle transmits (uuvgrukf.sim.medium)
     compensate: bool = True  # fuse a delayed packet at its stamp (kalman.delay_compensation, sim.delivery)
 
     def replace(self, **kw) -> RolloutInputs:
@@ -74,9 +76,11 @@ class Record:
     # channel=acoustic, every row, per broadcast and follower (B, P, F): "received" (the loop's decisions),
     # "range_m" (at transmit time), "snr_db" (the packet's, faded)
     link: dict[str, np.ndarray] | None = None
+    # channel.mac=aloha|tdma: "pair_cause" (B, P, N, N) [sender, receiver] of every packet (sim.medium.CAUSES)
+    medium: dict[str, np.ndarray] | None = None
     # every row, per broadcast and follower (B, P, F): "delay_s" (stamp to decode), "arrival" (the control step it
     # is used from, sim.delivery; beyond the run: never), "received", "fused" (received, arrived within the run and
-    # not dropped)
+    # not dropped); with a medium, "cause" (of the direct packet, sim.medium.CAUSES) and "relayed"
     packets: dict[str, np.ndarray] | None = None
     backend: str = "numpy"
     compile_s: float = 0.0  # numba: the first call's compile or cache-load time
@@ -126,13 +130,19 @@ def rollout(
     packets = {"delay_s": np.full((B, P, F), float(inputs.delay_s)),
                "arrival": np.broadcast_to(arrival_steps(bsteps[None, :, None], inputs.delay_s, params.dt),
                                           (B, P, F)).copy()}
-    if inputs.link is not None:
+    medium_out = None
+    if inputs.link is not None or inputs.medium is not None:
         inputs = inputs.replace(received=inputs.received.copy())
         link_out = {"range_m": np.full((B, P, F), np.nan), "snr_db": np.full((B, P, F), np.nan)}
+    if inputs.medium is not None:
+        packets["cause"] = np.zeros((B, P, F), np.int8)
+        packets["relayed"] = np.zeros((B, P, F), bool)
+        medium_out = {"pair_cause": np.zeros((B, P, N, N), np.int8)}
     if backend == "numba":
         from uuvgrukf.sim import fast
 
-        prep = fast.Prepared(params, estimator, eta0, eta_dot0, inputs, rows, stream, acc, link_out, packets)
+        prep = fast.Prepared(params, estimator, eta0, eta_dot0, inputs, rows, stream, acc, link_out, packets,
+                             medium_out)
         compile_s = prep.run(progress)
         inputs = inputs.replace(received=prep.inputs.received)
         failure = fast.first_failure(prep.state.bad, N)
@@ -146,7 +156,7 @@ def rollout(
         extras = {n: r.extra[..., i] for i, n in enumerate(prep.extra_names)}
     else:
         rec, extras = _loop(params, estimator, eta0, eta_dot0, inputs, progress, row_names, rows, stream, acc,
-                            link_out, packets)
+                            link_out, packets, medium_out)
         compile_s = 0.0
     rx = inputs.received[:, inputs.broadcast]
     if link_out is not None:
@@ -159,7 +169,7 @@ def rollout(
         yaw_cmd=params.plan.yaw_cmd[plan_rows], dive_cmd=params.plan.dive_cmd[plan_rows], extras=extras,
         rows=None if save_rows is None else rows, backend=backend, compile_s=compile_s,
         metrics=None if acc is None else finalise(acc, T, params.dt, int(after_mask(T, params.dt, stream.t0_s).sum())),
-        link=link_out, packets=packets, **rec,
+        link=link_out, packets=packets, medium=medium_out, **rec,
     )
 
 
@@ -173,7 +183,8 @@ def fused_slots(arrival: np.ndarray, T: int) -> np.ndarray:
     return (arrival < T) & (arrival < newer)
 
 
-def _loop(params, estimator, eta0, eta_dot0, inputs, progress, row_names, rows, stream, acc, link_out, packets):
+def _loop(params, estimator, eta0, eta_dot0, inputs, progress, row_names, rows, stream, acc, link_out, packets,
+          medium_out):
     """The numpy reference loop; returns the saved rows' per-step arrays and extras."""
     B, N, T, dt = params.batch, params.n_vehicles, params.n_steps, params.dt
     F = N - 1
@@ -210,11 +221,9 @@ def _loop(params, estimator, eta0, eta_dot0, inputs, progress, row_names, rows, 
         leader = np.concatenate([eta[:, 0], eta_dot[:, 0]], -1)
         is_bc = bool(inputs.broadcast[k])
         m = int(broadcast_index[k])
-        if is_bc and inputs.link is not None:  # channel=acoustic: reception from the range at transmit time
-            rx, d, snr, delay = inputs.link.decide(m, eta[:, 0, :3], eta[:, 1:, :3])
-            inputs.received[:, k] &= rx  # the working copy rollout() made
-            link_out["range_m"][:, m], link_out["snr_db"][:, m] = d, snr
-            packets["delay_s"][:, m], packets["arrival"][:, m] = delay, arrival_steps(k, delay, dt)
+        if is_bc and (inputs.link is not None or inputs.medium is not None):  # reception from the positions now
+            decide_frame(inputs.link, inputs.medium, m, k, dt, eta[..., :3], inputs.received, link_out, packets,
+                         medium_out)  # into the working copies rollout() made
         X_hat = fusion.step(k, leader, m if is_bc else None, m)
         if extra is not None:
             extra[:, k] = estimator.extras(fusion.state)[sel]

@@ -28,7 +28,7 @@ from uuvgrukf.analysis.stats import (
     paired_summary,
     summarise,
 )
-from uuvgrukf.config import GRU_ESTIMATORS, ChannelKind, Config, LeaderMode, ScenarioKind, SimBackend, to_dict
+from uuvgrukf.config import GRU_ESTIMATORS, ChannelKind, Config, LeaderMode, MacKind, ScenarioKind, SimBackend, to_dict
 from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.registry import build_estimator
 from uuvgrukf.kernels import channel
@@ -37,7 +37,7 @@ from uuvgrukf.predictor.coverage import out_of_distribution
 from uuvgrukf.progress import progress
 from uuvgrukf.runtime import RunInfo, available_memory_bytes, peak_rss_mb
 from uuvgrukf.schema import OUTPUTS, RUN_KIND, RUN_SCHEMA_VERSION, TAU_COLUMNS, TIMESERIES_COLUMNS
-from uuvgrukf.sim import link
+from uuvgrukf.sim import link, medium
 from uuvgrukf.sim.params import build_params, drawn_episodes, formation_offsets, initial_state, nominal_episodes
 from uuvgrukf.sim.rollout import Record, RolloutInputs, record_bytes, rollout
 from uuvgrukf.state import STATE, expand_groups
@@ -70,6 +70,53 @@ def draw_channel(cfg: Config, n_episodes: int, n_followers: int) -> tuple[np.nda
         sigma = expand_groups(ch.noise)
         noise = Streams(cfg.seed).rng("noise").normal(size=(n_episodes, shape[1], 1, 10)) * sigma
     return broadcast, received, noise
+
+
+def draw_medium(cfg: Config, n_episodes: int, n_vehicles: int) -> dict | None:
+    """channel.mac=aloha|tdma: the frames' start offsets ``(E, P, N)`` and the followers' links ``(E, P, N, N)``
+    (acoustic: the draws of :func:`uuvgrukf.sim.link.draws`; the other kinds: lost by their own loss model), from
+    the stream "medium" (always the same number of draws per frame, so tdma and aloha see the same links). None
+    for leader_only. A TDMA slot that breaks the rule or the frame is refused."""
+    ch = cfg.channel
+    if ch.mac is MacKind.leader_only:
+        return None
+    s = cfg.scenario
+    P = int(channel.broadcast_steps(s.n_steps, s.dt, ch.broadcast_period_s).sum())
+    N = n_vehicles
+    slot = 0.0
+    if ch.mac is MacKind.tdma:
+        try:
+            slot = medium.check_tdma(ch, formation_offsets(cfg.formation), N)
+        except ValueError as exc:
+            raise UserError(str(exc)) from None
+    rng = Streams(cfg.seed).rng("medium")
+    u = rng.random((n_episodes, P, N - 1))
+    offsets = medium.frame_offsets(ch.mac.value, u, slot,
+                                   ch.jitter_s if ch.jitter_s is not None else ch.broadcast_period_s)
+    shape = (n_episodes, P, N * N)
+    if ch.kind is ChannelKind.acoustic:
+        pair_draws = tuple(a.reshape(n_episodes, P, N, N) for a in link.draws(ch, rng, shape))
+        pair_lost = None
+    else:
+        pair_draws = None
+        lost = (channel.gilbert_elliott_lost(rng, shape, ch.loss_rate, ch.mean_burst)
+                if ch.kind is ChannelKind.gilbert_elliott else channel.bernoulli_lost(rng, shape, ch.loss_rate))
+        pair_lost = lost.reshape(n_episodes, P, N, N)
+    return {"offsets": offsets, "pair_draws": pair_draws, "pair_lost": pair_lost}
+
+
+def build_medium(cfg: Config, drawn: dict | None, link_: link.Link | None, sl: slice, S: int):
+    """The :class:`uuvgrukf.sim.medium.Medium` of the episodes ``sl`` tiled over ``S`` estimators (None: none)."""
+    if drawn is None:
+        return None
+    ch = cfg.channel
+    tile = (lambda a: None if a is None else np.tile(a[sl], (S,) + (1,) * (a.ndim - 1)))
+    return medium.Medium(
+        mac=ch.mac.value, airtime_s=float(ch.airtime_s), processing_s=float(ch.processing_s),
+        sound_speed_mps=float(ch.sound_speed_mps), period_s=float(ch.broadcast_period_s), relay=bool(ch.relay),
+        offsets=tile(drawn["offsets"]), link=link_,
+        pair_draws=None if drawn["pair_draws"] is None else tuple(tile(a) for a in drawn["pair_draws"]),
+        pair_lost=tile(drawn["pair_lost"]))
 
 
 def draw_link(cfg: Config, n_episodes: int, n_followers: int) -> tuple[np.ndarray, ...] | None:
@@ -219,13 +266,13 @@ def simulate(
     broadcast, received, noise = draw_channel(cfg, E, F)
     sl = slice(episodes.start, episodes.stop)
     drawn = draw_link(cfg, E, F)
+    link_ = None if drawn is None else link.Link(link.budget(cfg.channel), *(np.tile(a[sl], (S, 1, 1)) for a in drawn))
     inputs = RolloutInputs(
         broadcast=broadcast,
         received=np.tile(received[sl], (S, 1, 1)),
         noise=None if noise is None else np.tile(noise[sl], (S, 1, 1, 1)),
-        link=None if drawn is None else link.Link(link.budget(cfg.channel), *(np.tile(a[sl], (S, 1, 1))
-                                                                              for a in drawn)),
-        delay_s=float(cfg.channel.delay_s), compensate=bool(cfg.kalman.delay_compensation),
+        link=link_, delay_s=float(cfg.channel.delay_s), compensate=bool(cfg.kalman.delay_compensation),
+        medium=build_medium(cfg, draw_medium(cfg, E, F + 1), link_, sl, S),
     )
     estimator = build_estimator(cfg, names, n, predictor)
     row_names = [f"episode {episodes[b % n]} (estimator {names[b // n]})" for b in range(S * n)]
@@ -274,7 +321,11 @@ def link_summary(links: list[dict], names: list[str], table: pd.DataFrame, T: in
     ``dropped`` (received packets never fused: arrived after a newer one, MATH §12.3), ``in_flight_at_end``
     (received packets that arrive after the run's last step; a 0.5-s delay leaves none), and for
     channel=acoustic ``snr_mean_db`` and ``range_mean_m`` at transmit time (null for the other kinds). ``links``:
-    one dict per chunk of ``(estimators, episodes, broadcasts, followers)`` arrays."""
+    one dict per chunk of ``(estimators, episodes, broadcasts, followers)`` arrays. With ``channel.mac=aloha|tdma``
+    also ``lost_by_cause`` (the leader's own packets to the follower lost to the channel, a collision or the
+    follower's own transmission, ``deaf``), ``relay_share`` (of the leader's states it received, the share that
+    came by relay) and ``leader_info_loss`` (the leader's broadcasts that reached it neither directly nor by relay:
+    ``loss_rate``, which counts after the relay)."""
     cat = {k: np.concatenate([c[k] for c in links], axis=1) for k in links[0]}
     F = cat["received"].shape[-1]
     x = table[table.quantity == "x"]
@@ -294,6 +345,14 @@ def link_summary(links: list[dict], names: list[str], table: pd.DataFrame, T: in
                 "snr_mean_db": float(np.mean(cat["snr_db"][s, :, :, f])) if "snr_db" in cat else None,
                 "range_mean_m": float(np.mean(cat["range_m"][s, :, :, f])) if "range_m" in cat else None,
             }
+            if "cause" in cat:  # channel.mac=aloha|tdma: why the leader's own packets were lost, and the relay
+                cause, relayed = cat["cause"][s, :, :, f], cat["relayed"][s, :, :, f]
+                per[f"UUV{f + 2}"] |= {
+                    "lost_by_cause": {name: int((cause == code).sum())
+                                      for code, name in enumerate(medium.CAUSES) if code != medium.OK},
+                    "relay_share": float(relayed[rx].mean()) if rx.any() else None,
+                    "leader_info_loss": float(1.0 - rx.mean()) if rx.size else None,
+                }
         out[name] = per
     return out
 
@@ -388,8 +447,9 @@ def packet_columns(rec: Record, batch_rows: np.ndarray) -> dict[str, np.ndarray]
     order (NaN, or False, on the leader's rows): ``aoi_s``, the follower's age of information t - t_s of the newest
     packet it fused (MATH §12.5; t = 0 counts as a packet, as in the metrics), and at each broadcast instant the
     packet stamped there: ``packet_delay_s`` (stamp to decode), ``packet_arrival_t`` (the time it was used from;
-    NaN: not within the run), ``packet_range_m`` and ``packet_snr_db`` (channel=acoustic; NaN otherwise) and
-    ``packet_fused``."""
+    NaN: not within the run), ``packet_range_m`` and ``packet_snr_db`` (channel=acoustic; NaN otherwise),
+    ``packet_fused``, ``packet_relayed`` (channel.relay) and ``packet_lost_cause`` (channel, collision, deaf; empty
+    when received or no packet)."""
     T = rec.t.size
     R = batch_rows.size
     pk = {k: v[batch_rows] for k, v in rec.packets.items()}  # (R, P, F)
@@ -410,11 +470,20 @@ def packet_columns(rec: Record, batch_rows: np.ndarray) -> dict[str, np.ndarray]
         if v is not None:
             a[:, bsteps] = v
         at[name] = a
-    fused = np.zeros((R, T, F), dtype=bool)
-    fused[:, bsteps] = pk["fused"]
     order = (0, 2, 1)
     cols = {name: np.concatenate([np.full((R, T, 1), np.nan), a], 2).transpose(order).ravel() for name, a in at.items()}
-    cols["packet_fused"] = np.concatenate([np.zeros((R, T, 1), bool), fused], 2).transpose(order).ravel()
+    # the packet's fate: why it was lost (sim.medium.CAUSES; without a medium every loss is the channel's), relayed
+    cause = pk.get("cause", np.where(pk["received"], medium.OK, medium.CHANNEL)).astype(np.int8)
+    flags = {"packet_fused": pk["fused"], "packet_relayed": pk.get("relayed", np.zeros(pk["fused"].shape, bool))}
+    for name, v in flags.items():
+        a = np.zeros((R, T, F), dtype=bool)
+        a[:, bsteps] = v
+        cols[name] = np.concatenate([np.zeros((R, T, 1), bool), a], 2).transpose(order).ravel()
+    code = np.full((R, T, F + 1), -1, np.int8)  # -1: no packet stamped at that step (and the leader's rows)
+    code[:, bsteps, 1:] = np.where(pk["received"], -1, cause)
+    names = np.array(["", *medium.CAUSES])  # index code + 1: "" for none, "ok" is never written (received: -1)
+    cols["packet_lost_cause"] = pd.Categorical(names[code.transpose(order).ravel() + 1],
+                                               categories=["", *medium.CAUSES[1:]])
     return cols
 
 
