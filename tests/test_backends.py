@@ -304,7 +304,8 @@ class Residual:
         return rho, np.full(rho.shape, 2e-3)
 
 
-def gru_config(names, channel=ChannelConfig(loss_rate=0.4, noise=NOISE), **predictor):
+def gru_config(names, channel=None, **predictor):
+    channel = ChannelConfig(loss_rate=0.4, noise=NOISE) if channel is None else channel
     cfg = config(60.0, names=names, check=False, channel=channel)
     cfg = replace(cfg, kalman=replace(cfg.kalman, max_coast_s=12.0),
                   predictor=replace(cfg.predictor, **predictor))

@@ -145,7 +145,7 @@ def test_a_negative_delay_or_one_on_the_acoustic_link_is_refused():
 
     for ch in (ChannelConfig(delay_s=-0.1), ChannelConfig(delay_s=float("inf")),
                ChannelConfig(kind=ChannelKind.acoustic, loss_rate=0.0, delay_s=0.5)):
-        with pytest.raises(UserError, match="channel.delay_s"):
+        with pytest.raises(UserError, match=r"channel\.delay_s"):
             validate(replace(short_config(), channel=ch))
 
 

@@ -77,8 +77,8 @@ class ChannelConfig:
     # the shared medium (uuvgrukf.sim.medium): who transmits; under aloha / tdma every packet's timing is T_tx + d/c
     # + T_proc and the half-duplex and collision rules apply at every receiver
     mac: MacKind = MacKind.leader_only
-    jitter_s: float | None = None  # aloha: each follower's offset is uniform on [0, jitter_s) per frame; null: the period
-    slot_s: float | str = "auto"  # tdma: slot length [s] (leader first, then the followers); auto: T_tx + d_max/c + guard
+    jitter_s: float | None = None  # aloha: a follower's offset is uniform on [0, jitter_s) per frame; null: the period
+    slot_s: float | str = "auto"  # tdma: slot length [s], leader first, then followers; auto: T_tx + d_max/c + guard
     guard_s: float = 0.02  # tdma: the guard in the slot rule [s] (MATH §12.4)
     relay: bool = False  # aloha / tdma: each follower's packet carries the newest leader packet it holds
 
@@ -118,7 +118,8 @@ class ChannelConfig:
                     f"shared medium every packet takes T_tx + d/c + T_proc; set channel.delay_s=0")
             require(self.kind is not ChannelKind.none,
                     f"channel.mac={self.mac.value} needs a channel that can lose packets (channel.kind=none)")
-        require(self.jitter_s is None or (math.isfinite(self.jitter_s) and 0 < self.jitter_s <= self.broadcast_period_s),
+        require(self.jitter_s is None
+                or (math.isfinite(self.jitter_s) and 0 < self.jitter_s <= self.broadcast_period_s),
                 f"channel.jitter_s must be in (0, channel.broadcast_period_s] or null, got {self.jitter_s}")
         require(self.slot_s == "auto" or (isinstance(self.slot_s, float) and self.slot_s > 0),
                 f"channel.slot_s must be a positive number of seconds or auto, got {self.slot_s!r}")

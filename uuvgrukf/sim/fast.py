@@ -34,8 +34,8 @@ from uuvgrukf.estimators.strategies import Hold, KalmanFamily
 from uuvgrukf.kernels.hydro import linearising_tau
 from uuvgrukf.kernels.kalman import transition_matrix
 from uuvgrukf.sim import kernels_nb as nb
-from uuvgrukf.sim.kernels_nb import Est
 from uuvgrukf.sim.delivery import events
+from uuvgrukf.sim.kernels_nb import Est
 from uuvgrukf.sim.medium import decide_frame
 from uuvgrukf.sim.params import SimParams
 

@@ -72,7 +72,9 @@ class Medium:
     pair_lost: np.ndarray | None  # the other kinds: (B, P, N, N) the followers' links lost by the loss model
 
     def rows(self, idx) -> Medium:
-        sel = (lambda a: None if a is None else a[idx])
+        def sel(a):
+            return None if a is None else a[idx]
+
         return Medium(self.mac, self.airtime_s, self.processing_s, self.sound_speed_mps, self.period_s, self.relay,
                       self.offsets[idx], None if self.link is None else self.link.rows(idx),
                       None if self.pair_draws is None else tuple(a[idx] for a in self.pair_draws),

@@ -110,7 +110,10 @@ def build_medium(cfg: Config, drawn: dict | None, link_: link.Link | None, sl: s
     if drawn is None:
         return None
     ch = cfg.channel
-    tile = (lambda a: None if a is None else np.tile(a[sl], (S,) + (1,) * (a.ndim - 1)))
+
+    def tile(a):
+        return None if a is None else np.tile(a[sl], (S,) + (1,) * (a.ndim - 1))
+
     return medium.Medium(
         mac=ch.mac.value, airtime_s=float(ch.airtime_s), processing_s=float(ch.processing_s),
         sound_speed_mps=float(ch.sound_speed_mps), period_s=float(ch.broadcast_period_s), relay=bool(ch.relay),
