@@ -1,7 +1,10 @@
 """The single-run report's "Link" section (issue 18), for every channel kind: per estimator that uses the link and
 follower, the realised loss, delay and age of information (summary.json's ``"link"``) beside the AoI closed forms
-of MATH §12.5 where the loss is i.i.d.; for channel=acoustic the link budget of the run's configuration (PER
-against range, closed form) with the run's realised loss per range bin; the AoI distribution per follower.
+of MATH §12.5 where the loss is i.i.d.; on a shared medium (``channel.mac=aloha|tdma``) the losses by cause, the
+relay and a timeline of one frame (:mod:`uuvgrukf.report.medium`); for channel=acoustic the link budget of the
+run's configuration (PER against range, closed form) with the run's realised loss per range bin (on a shared
+medium, of the direct packets the channel decided: those lost to a collision or deafness left out); the AoI
+distribution per follower.
 
 Closed forms (MATH §12.5) for the broadcast period T, a fixed delay D and i.i.d. loss p:
 
@@ -28,7 +31,7 @@ from uuvgrukf.analysis.estimate import TOL
 from uuvgrukf.analysis.stats import LINK_FREE
 from uuvgrukf.errors import UserError
 from uuvgrukf.kernels import acoustic
-from uuvgrukf.report import figures, tables
+from uuvgrukf.report import figures, medium, tables
 from uuvgrukf.report.document import Doc, fmt
 from uuvgrukf.report.figure_data import Plot
 from uuvgrukf.report.load import Run, read_saved
@@ -306,7 +309,8 @@ def write(doc: Doc, outs: ReportDir, run: Run) -> None:
     if not users or not summary.get("link"):
         doc.p(f"No estimator of this run uses the link ({', '.join(LINK_FREE)} reads the true leader state).")
         return
-    iid = kind in IID_KINDS
+    shared = medium.uses_medium(run.config)  # channel.mac=aloha|tdma: timing T_tx + d/c + T_proc, collisions
+    iid = kind in IID_KINDS and not shared
     delay_s = float(ch.get("delay_s") or 0.0)
     D = used_delay_s(delay_s, dt) if iid else math.nan
     table = tables.link_table(summary, (lambda p: aoi_closed_forms(p, period, D)) if iid else None, users)
@@ -314,6 +318,10 @@ def write(doc: Doc, outs: ReportDir, run: Run) -> None:
            "time, so an estimator that holds its followers farther off loses more, and its delay is "
            "T_tx + d/c + T_proc (the mean SNR and range are at transmit time)" if kind == "acoustic" else
            "the loss does not depend on where the vehicles are, so every estimator meets the same packets")
+    if shared:
+        how += ("; on the shared medium (channel.mac) every vehicle transmits, so a packet is also lost to a "
+                "collision or a deaf receiver, and it is decoded T_tx + d/c + T_proc after its stamp, or later "
+                "when relayed (see \"Shared medium\")")
     doc.p(f"Per estimator that uses the link ({', '.join(users)}) and follower, over every episode and broadcast "
           f"(`tables/link.csv`): the realised loss rate (packets not received), the mean stamp-to-decode delay of "
           f"the received packets, the packets received but never fused (dropped: arrived after a newer one, or "
@@ -324,16 +332,31 @@ def write(doc: Doc, outs: ReportDir, run: Run) -> None:
     doc.table(table)
     if iid:
         doc.p(_closed_text(table.frame, kind, period, delay_s, D, dt))
+    elif shared:
+        doc.p("No AoI closed form: on the shared medium the loss and the delay depend on the MAC's timing and the "
+              "relay.")
     else:
         doc.p("No AoI closed form: " + ("an acoustic packet's loss and delay depend on its range (not i.i.d.)."
                                         if kind == "acoustic" else "Gilbert–Elliott loss comes in bursts (not "
                                         "i.i.d.)."))
-    ts = read_saved(run, COLUMNS)
+    if shared:
+        medium.write(doc, outs, run, 3)
+    ts = read_saved(run, tuple(dict.fromkeys((*COLUMNS, *medium.TIMELINE_COLUMNS))) if shared else COLUMNS)
     saved = int(ts["episode"].nunique()) if not ts.empty else 0
     skipped: list[str] = []
     if kind == "acoustic":
         doc.h(3, "Acoustic link budget")
-        skipped += _budget(doc, outs, run, packets(ts, users), users, saved)
+        pk = packets(ts, users)
+        if shared and not pk.empty:
+            doc.p("On the shared medium the points below count the leader's direct packets that the channel "
+                  "decided: a packet lost to a collision or deafness is left out (it never tested the link), and "
+                  "one lost by the channel counts as lost even where a relay brought the state (its timing "
+                  "recomputed, `uuvgrukf.report.medium.direct_cause`).")
+            cfg, why = medium.config_of(run)
+            pk = medium.channel_decided(cfg, ts, pk) if cfg is not None else pk.iloc[:0]
+            if cfg is None:
+                skipped.append(f"the realised loss per range bin: {why}")
+        skipped += _budget(doc, outs, run, pk, users, saved)
     doc.h(3, "Age of information")
     closed = None
     if iid:

@@ -70,11 +70,29 @@ def _timing_text(ch: dict, dt: float, compensate: object) -> str:
         return (f"; each packet decoded T_tx + d/c + T_proc after its stamp (T_tx = {fmt(airtime)} s, T_proc = "
                 f"{ch.get('processing_s')} s, c = {ch.get('sound_speed_mps')} m/s) and used from the first control "
                 f"step at or after that, {fuse}")
+    if ch.get("mac") not in (None, "leader_only"):  # the shared medium times every packet
+        airtime = acoustic.airtime_s(ch.get("packet_bytes"), ch.get("header_bytes"), ch.get("bitrate_bps"),
+                                     ch.get("preamble_s"))
+        return (f"; on the shared medium each packet decoded T_tx + d/c + T_proc after its start (T_tx = "
+                f"{fmt(airtime)} s, T_proc = {ch.get('processing_s')} s, c = {ch.get('sound_speed_mps')} m/s; a "
+                f"relayed leader state later, from its relay's packet) and used from the first control step at or "
+                f"after that, {fuse}")
     delay = float(ch.get("delay_s") or 0.0)
     if not delay:
         return "; packets used at their broadcast instant (channel.delay_s = 0)"
     return (f"; fixed delay channel.delay_s = {delay:g} s, used from D = {link.used_delay_s(delay, dt):g} s after "
             f"the stamp (rounded up to the control step), {fuse}")
+
+
+def _mac_text(ch: dict) -> str:
+    """Who transmits (channel.mac): nothing for the leader alone."""
+    mac = ch.get("mac")
+    if mac in (None, "leader_only"):
+        return ""
+    how = (f"TDMA, channel.slot_s={ch.get('slot_s')}, guard {ch.get('guard_s')} s" if mac == "tdma" else
+           f"unslotted ALOHA, jitter {ch.get('jitter_s') if ch.get('jitter_s') is not None else 'the period'}")
+    return (f"; shared half-duplex medium, every vehicle transmits ({how}), relay "
+            f"{'on' if ch.get('relay') else 'off'}")
 
 
 def _channel_text(ch: dict) -> str:
@@ -95,6 +113,7 @@ def _channel_text(ch: dict) -> str:
     if kind == "gilbert_elliott":
         s += f", mean burst {ch.get('mean_burst')} packets"
     s += f", broadcast every {ch.get('broadcast_period_s')} s"
+    s += _mac_text(ch)
     if ch.get("noise"):
         s += f", positioning noise std {ch.get('noise')}"
     return s
@@ -109,7 +128,11 @@ def _deviations(run: Run) -> list[str]:
     ch = cfg.get("channel") or {}
     if ch.get("kind") != "bernoulli" or abs(float(ch.get("loss_rate", 0.1)) - 0.1) > 1e-12:
         out.append(f"channel {ch.get('kind')} at loss rate {ch.get('loss_rate')} (paper: Bernoulli 10 %)")
-    if float(ch.get("delay_s") or 0.0) > 0 or ch.get("kind") == "acoustic":
+    shared = ch.get("mac") not in (None, "leader_only")
+    if shared:
+        out.append(f"every vehicle transmits on a shared medium, channel.mac={ch.get('mac')} (paper: the leader "
+                   f"alone)")
+    if float(ch.get("delay_s") or 0.0) > 0 or ch.get("kind") == "acoustic" or shared:
         out.append("packets take time to arrive (paper: used at the broadcast instant)")
     if abs(float(ch.get("broadcast_period_s", 4.0)) - 4.0) > 1e-12:
         out.append(f"broadcast period {ch.get('broadcast_period_s')} s (paper 4 s)")

@@ -1,5 +1,6 @@
 """The sweep report: the comparison per job, each main metric against the swept parameter, the failed jobs; for a
-sweep of the link (modem, formation spacing, delay compensation) where each estimator breaks (:mod:`link_sweep`).
+sweep of the link (modem, formation spacing, delay compensation) where each estimator breaks (:mod:`link_sweep`); for
+jobs on a shared medium (channel.mac) where relay pays (:mod:`medium_sweep`).
 
 The swept keys are what the jobs recorded (``summary["sweep"]["keys"]``); jobs without a sweep record (plain
 run directories given together) are compared by the keys whose values differ in their recorded overrides.
@@ -16,7 +17,7 @@ import yaml
 
 from uuvgrukf import __version__
 from uuvgrukf.report import claims as C
-from uuvgrukf.report import figure_data, kinds, link_sweep, output, tables
+from uuvgrukf.report import figure_data, kinds, link_sweep, medium_sweep, output, tables
 from uuvgrukf.report.document import Doc
 from uuvgrukf.report.load import Failed, Job, Run, read_model_card
 from uuvgrukf.report.single_run import out_of_distribution, rgru_text
@@ -183,7 +184,9 @@ def report_sweep(jobs: list[Job], target: Path, dirs: Sequence[Path]) -> Path:
                 [{"job": _label(j, root), "path": str(j.path), "overrides": " ".join(j.overrides), "error": j.error}
                  for j in failed]), []))
         outs.table(comparison[0][1])
-        if link_sweep.varies_link(runs, job_value):
+        if medium_sweep.applies(runs):  # a shared medium varies the MAC and relay too: its own section
+            medium_sweep.write(doc, outs, [(_meta(r, params, root), r) for r in runs], job_value)
+        elif link_sweep.varies_link(runs, job_value):
             link_sweep.write(doc, outs, [(_meta(r, params, root), r) for r in runs], job_value)
 
         doc.h(2, f"Metrics against {key}")
