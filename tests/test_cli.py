@@ -180,11 +180,15 @@ def test_estimators_without_a_model_never_import_torch(pipeline):
     assert (pipeline / "notorch" / "summary.json").exists()
 
 
-def test_chunked_evaluation_gives_the_same_results(pipeline):
-    base = ["evaluate", "debug=tiny", "evaluate.episodes=5", "evaluate.save_timeseries=3",
-            "evaluate.estimators=[ideal,kf,gru_kf]", "channel.loss_rate=0.3"]
-    assert run_cli(*base, "hydra.run.dir=one", cwd=pipeline).returncode == 0
-    assert run_cli(*base, "evaluate.chunk_episodes=2", "hydra.run.dir=chunks", cwd=pipeline).returncode == 0
+def test_chunked_evaluation_gives_the_same_results(pipeline, monkeypatch):
+    """In process, through the command line's code path (uuvgrukf.api -> uuvgrukf.tasks.run)."""
+    from uuvgrukf import api
+
+    monkeypatch.chdir(pipeline)
+    base = ["debug=tiny", "evaluate.episodes=5", "evaluate.save_timeseries=3",
+            "evaluate.estimators=[ideal,kf,gru_kf]", "channel.loss_rate=0.3", "evaluate.progress=false"]
+    api.evaluate([*base, "hydra.run.dir=one"])
+    api.evaluate([*base, "evaluate.chunk_episodes=2", "hydra.run.dir=chunks"])
     for name in ("metrics.parquet", "timeseries.parquet"):
         a, b = (pd.read_parquet(pipeline / d / name) for d in ("one", "chunks"))
         # equal up to the GRU's float32 arithmetic, whose rounding depends on the batch size (~1e-9 relative)
