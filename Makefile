@@ -8,7 +8,7 @@ PIP_ARGS ?=
 ARGS    ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow lint bench demo sweep paper estimators plant families clean
+.PHONY: help setup test test-slow lint bench demo sweep paper estimators plant families link clean
 DEMO_RUN  := data/runs/demo
 SWEEP_DIR := data/sweeps/loss_rate
 PAPER_RUN := data/runs/paper
@@ -95,6 +95,42 @@ families: $(STAMP) ## mixed-family GRU, then every scenario kind x loss 0.1/0.3 
 		evaluate.progress=false
 	$(BIN)/uuvgrukf report $(FAM_DIR)/sweep
 	@echo "report: $(FAM_DIR)/sweep/report/report.md"
+
+# make link (issue 18): the modem presets x formation spacing x delay compensation on/off, on drawn yo-yo leaders
+# that keep their heading (every spacing) and drawn spirals (10 m only: a turning leader swings wide slots).
+# One [paper, yoyo] dataset trains both GRUs: the paper's design (gru.pt: hold, kf, gru_kf) and the residual design
+# (residual.pt: kf, hybrid); a GRU is one predictor per run, so each design is its own pair of sweeps (yoyo, spiral)
+# under $(LINK_DIR)/sweep, reported together. The defaults (20 drawn plans x 900 s per job, 48 jobs) took 5 min 55 s
+# on this 2-core machine from an empty kernel cache (generate compiles the loop: 84 s); with a burst layer on top,
+# LINK_ARGS="channel.loss_rate=0.3 channel.mean_burst=2", 9 min 1 s (the GRUs predict at every lost packet)
+LINK_DIR          := data/link
+LINK_DATA         := paths.dataset=$(LINK_DIR)/leader.parquet
+LINK_EPISODES     ?= 20
+LINK_DURATION     ?= 900
+LINK_GEN_EPISODES ?= 64
+LINK_CHANNELS     ?= micromodem_fsk,micromodem_psk,s2c
+LINK_DISTANCES    ?= 10,200,1000
+LINK_ARGS         ?=
+LINK_EVAL  = $(BIN)/uuvgrukf evaluate -m $(LINK_DATA) channel=$(LINK_CHANNELS) kalman.delay_compensation=true,false \
+	evaluate.leader=drawn evaluate.episodes=$(LINK_EPISODES) scenario.duration_s=$(LINK_DURATION) \
+	hydra/launcher=joblib evaluate.progress=false $(LINK_ARGS)
+LINK_NEXT  := paths.model=$(LINK_DIR)/gru.pt "evaluate.estimators=[hold,kf,gru_kf]"
+LINK_RES   := predictor=residual paths.model=$(LINK_DIR)/residual.pt "evaluate.estimators=[kf,hybrid]"
+LINK_YOYO   = scenario=yoyo scenario.yoyo.legs=false formation.distance=$(LINK_DISTANCES)
+LINK_SPIRAL = scenario=paper formation.distance=10
+link: $(STAMP) ## the acoustic modems x spacing 10/200/1000 m x delay compensation: where hold, kf, gru_kf, hybrid break
+	$(BIN)/uuvgrukf generate "generate.families=[paper,yoyo]" scenario.yoyo.legs=false generate.episodes=$(LINK_GEN_EPISODES) \
+		scenario.duration_s=$(LINK_DURATION) $(LINK_DATA) hydra.run.dir=$(LINK_DIR)/logs/generate
+	$(BIN)/uuvgrukf train $(LINK_DATA) paths.model=$(LINK_DIR)/gru.pt hydra.run.dir=$(LINK_DIR)/logs/train
+	$(BIN)/uuvgrukf train predictor=residual $(LINK_DATA) paths.model=$(LINK_DIR)/residual.pt \
+		hydra.run.dir=$(LINK_DIR)/logs/train_residual
+	rm -rf $(LINK_DIR)/sweep
+	$(LINK_EVAL) $(LINK_NEXT) $(LINK_YOYO) hydra.sweep.dir=$(LINK_DIR)/sweep/gru_yoyo
+	$(LINK_EVAL) $(LINK_NEXT) $(LINK_SPIRAL) hydra.sweep.dir=$(LINK_DIR)/sweep/gru_spiral
+	$(LINK_EVAL) $(LINK_RES) $(LINK_YOYO) hydra.sweep.dir=$(LINK_DIR)/sweep/residual_yoyo
+	$(LINK_EVAL) $(LINK_RES) $(LINK_SPIRAL) hydra.sweep.dir=$(LINK_DIR)/sweep/residual_spiral
+	$(BIN)/uuvgrukf report $(LINK_DIR)/sweep
+	@echo "report: $(LINK_DIR)/sweep/report/report.md"
 
 clean: ## remove generated data (keeps .venv)
 	rm -rf data/leader.parquet data/models data/runs data/sweeps data/logs data/paper data/estimators data/plant data/families

@@ -47,7 +47,6 @@ from uuvgrukf.report.output import ReportDir
 BREAK_FRACTION = 0.1  # of the spacing L: the bound on the leader-estimate RMSE and the follower max error
 LOSS_LIMIT = 0.5  # realised loss rate above which the link has broken
 DEGRADE_FACTOR = 2.0  # leader-estimate RMSE against the smallest spacing's
-LINK_KEYS = ("channel", "formation.distance", "kalman.delay_compensation")  # what a link sweep varies
 METRICS = {"estimate_rmse_m": "leader-estimate RMSE [m]", "max_position_error_m": "follower max error [m]",
            "realised_loss_rate": "realised loss", "aoi_mean_s": "mean AoI [s]", "aoi_peak_s": "mean peak AoI [s]"}
 SHORT = {"estimate_rmse_m": "estimate RMSE", "max_position_error_m": "max error"}
@@ -179,6 +178,8 @@ def breaks(frame: pd.DataFrame, fraction: float = BREAK_FRACTION, factor: float 
                 row |= {"degrades_at_m": r["spacing_m"], "degrade_ratio": ratio}
                 break
         out.append(row)
+    out.sort(key=lambda r: (r["kind"], r["leader"], r["modem"], *_order(((r["estimator"], r["design"],
+                                                                          r["compensation"]), None))))
     return pd.DataFrame(out, columns=[*GROUP, "spacings_m", "breaks_at_m", "breaks_why", "degrades_at_m",
                                       "degrade_ratio"])
 
