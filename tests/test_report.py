@@ -561,25 +561,30 @@ def test_summary_json_and_the_model_card_are_strict_json(work, run_report_dir):
     assert table.loc["kf", "position_rmse_manoeuvre_m_n_nan"] == 2
 
 
-def test_the_header_names_the_plant_and_the_backend(work, run_report_dir, tmp_path):
+def test_the_header_names_the_plant_and_the_backend(work, run_report_dir, tmp_path, monkeypatch):
+    from uuvgrukf import api
+
     md = (run_report_dir / "report.md").read_text()
     assert "- plant: `fl`, feedback-linearised (MATH Eq. 6, the paper's); simulation backend `numba`" in md
-    _ok(run_cli("evaluate", "debug=tiny", "plant=hydro", "sim.backend=numpy", "evaluate.estimators=[ideal,kf]",
-                "evaluate.save_timeseries=0", f"hydra.run.dir={tmp_path / 'hydro'}", cwd=tmp_path))
+    monkeypatch.chdir(tmp_path)  # in process, the command line's code path (uuvgrukf.api -> uuvgrukf.tasks.run)
+    api.evaluate(["debug=tiny", "plant=hydro", "sim.backend=numpy", "evaluate.estimators=[ideal,kf]",
+                  "evaluate.save_timeseries=0", "evaluate.progress=false", f"hydra.run.dir={tmp_path / 'hydro'}"])
     md = run_report([tmp_path / "hydro"], None).read_text()
     header = md.split("\n## ")[0]
     assert "- plant: `hydro`, hydrodynamic, REMUS-100-class" in header, header
     assert "parameter mismatch ±0.2" in header and "simulation backend `numpy`" in header, header
 
 
-def test_a_residual_run_shows_its_design_and_scores_no_gru_claim(work, tmp_path):
+def test_a_residual_run_shows_its_design_and_scores_no_gru_claim(work, tmp_path, monkeypatch):
     """predictor=residual: gru and gru_kf are kf plus a correction. Their paper claims are not measured; the
     report shows the gains the run used and the card's training, and names the design in the tables."""
+    from uuvgrukf import api
+
     model = tmp_path / "residual.pt"
-    _ok(run_cli("train", "debug=tiny", "predictor=residual", f"paths.model={model}",
-                f"hydra.run.dir={tmp_path / 'train'}", cwd=work))
-    _ok(run_cli("evaluate", "debug=tiny", "predictor=residual", f"paths.model={model}",
-                "evaluate.estimators=[ideal,kf,gru,gru_kf]", f"hydra.run.dir={tmp_path / 'run'}", cwd=work))
+    monkeypatch.chdir(work)  # in process, the command line's code path (uuvgrukf.api -> uuvgrukf.tasks.run)
+    api.train(["debug=tiny", "predictor=residual", f"paths.model={model}", f"hydra.run.dir={tmp_path / 'train'}"])
+    api.evaluate(["debug=tiny", "predictor=residual", f"paths.model={model}", "evaluate.progress=false",
+                  "evaluate.estimators=[ideal,kf,gru,gru_kf]", f"hydra.run.dir={tmp_path / 'run'}"])
     card = strict_loads(model.with_suffix(".json").read_text())
     summary = strict_loads((tmp_path / "run" / "summary.json").read_text())
     md = run_report([tmp_path / "run"], None).read_text()
