@@ -25,7 +25,7 @@ def _stat(prefix: str, mean: float, lo: float, hi: float, n: int = 10) -> dict[s
 
 def _row(estimator: str, spacing: float, rmse: tuple, error: tuple = (0.1, 0.1, 0.1), loss: tuple = (0, 0, 0),
          compensation: bool = True, modem: str = "s2c") -> dict[str, object]:
-    return {"job": f"{estimator}-{spacing}", "kind": "yoyo", "leader": "drawn", "modem": modem,
+    return {"job": f"{estimator}-{spacing}", "kind": "yoyo", "leader": "drawn", "modem": modem, "variant": "",
             "spacing_m": spacing, "compensation": compensation, "estimator": estimator, "design": "",
             **_stat("estimate_rmse_m", *rmse), **_stat("max_position_error_m", *error),
             **_stat("realised_loss_rate", *loss), **_stat("aoi_mean_s", 2, 2, 2), **_stat("aoi_peak_s", 4, 4, 4)}
@@ -82,6 +82,10 @@ def test_groups_duplicates_and_missing_statistics() -> None:
     assert math.isnan(on["breaks_at_m"]) and math.isnan(on["degrades_at_m"])  # no statistic at 200 m: no verdict
     off = verdicts[(verdicts["modem"] == "s2c") & ~verdicts["compensation"]].iloc[0]
     assert off["breaks_at_m"] == 10 and math.isnan(off["degrades_at_m"])  # 4.5 < 2 x 6
+    # jobs that differ in another swept key are kept apart, not taken for duplicates
+    other = frame.assign(variant="channel.loss_rate=0.3", job="lossy")
+    both = pd.concat([frame.assign(variant="channel.loss_rate=0.1"), other], ignore_index=True)
+    assert len(ls.unique_rows(both)) == 10 and len(ls.breaks(both)) == 6
 
 
 def _fake_run(kind: str, channel: dict) -> Run:

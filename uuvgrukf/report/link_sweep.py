@@ -51,7 +51,8 @@ METRICS = {"estimate_rmse_m": "leader-estimate RMSE [m]", "max_position_error_m"
            "realised_loss_rate": "realised loss", "aoi_mean_s": "mean AoI [s]", "aoi_peak_s": "mean peak AoI [s]"}
 SHORT = {"estimate_rmse_m": "estimate RMSE", "max_position_error_m": "max error"}
 LINK_MEANS = ("delay_mean_s", "snr_mean_db", "range_mean_m")  # summary.json "link", per follower
-GROUP = ["kind", "leader", "modem", "compensation", "estimator", "design"]  # one break verdict per group
+LINK_KEYS = ("channel", "formation.distance", "kalman.delay_compensation")  # what this part sorts the jobs by
+GROUP = ["kind", "leader", "modem", "variant", "compensation", "estimator", "design"]  # one break verdict each
 Value = Callable[[Run, str], object]  # a job's value of a key (sweep.job_value)
 
 
@@ -69,10 +70,13 @@ def modem_name(run: Run, value: Value) -> str:
     return f"{kind} loss {c.get('loss_rate')}" + (f" delay {delay:g} s" if delay else "")
 
 
-def settings(run: Run, value: Value) -> dict[str, object]:
-    """The link settings of a run: scenario kind, leader, modem, spacing L [m], delay compensation."""
+def settings(run: Run, value: Value, others: Sequence[str] = ()) -> dict[str, object]:
+    """The link settings of a run: scenario kind, leader, modem, spacing L [m], delay compensation, and the
+    ``variant``: its values of the ``others`` (the sweep's other varying keys, e.g. ``channel.mac``), so that
+    jobs that differ in them are never taken for one another."""
     comp = value(run, "kalman.delay_compensation")
     return {"kind": run.kind, "leader": run.leader, "modem": modem_name(run, value),
+            "variant": ", ".join(f"{k}={value(run, k)}" for k in others),
             "spacing_m": float(value(run, "formation.distance")), "compensation": bool(comp)}
 
 
@@ -95,12 +99,13 @@ def _link_means(summary: Mapping, estimator: str) -> dict[str, float]:
     return out
 
 
-def estimator_frame(entries: Sequence[tuple[Mapping[str, object], Run]], value: Value) -> pd.DataFrame:
+def estimator_frame(entries: Sequence[tuple[Mapping[str, object], Run]], value: Value,
+                    others: Sequence[str] = ()) -> pd.DataFrame:
     """One row per job and link-using estimator: the job's meta columns, its :func:`settings`, the estimator and
     its GRU design, the :data:`METRICS` statistics (``<metric>_mean`` ...) and the :data:`LINK_MEANS`."""
     rows = []
     for meta, run in entries:
-        comparison, where = run.comparison(), settings(run, value)
+        comparison, where = run.comparison(), settings(run, value, others)
         for est in run.estimators:
             if est in LINK_FREE:
                 continue
@@ -178,13 +183,14 @@ def breaks(frame: pd.DataFrame, fraction: float = BREAK_FRACTION, factor: float 
                 row |= {"degrades_at_m": r["spacing_m"], "degrade_ratio": ratio}
                 break
         out.append(row)
-    out.sort(key=lambda r: (r["kind"], r["leader"], r["modem"], *_order(((r["estimator"], r["design"],
-                                                                          r["compensation"]), None))))
+    out.sort(key=lambda r: (r["kind"], r["leader"], r["modem"],
+                            *_order(((r["estimator"], r["design"], r["variant"], r["compensation"]), None))))
     return pd.DataFrame(out, columns=[*GROUP, "spacings_m", "breaks_at_m", "breaks_why", "degrades_at_m",
                                       "degrade_ratio"])
 
 
-def learned_frame(entries: Sequence[tuple[Mapping[str, object], Run]], value: Value) -> pd.DataFrame:
+def learned_frame(entries: Sequence[tuple[Mapping[str, object], Run]], value: Value,
+                  others: Sequence[str] = ()) -> pd.DataFrame:
     """Per job and GRU estimator in a job that ran kf: the paired difference estimator - kf of the
     leader-estimate RMSE and the follower max error (``diff_<metric>_*``), kf's means, the realised loss."""
     rows = []
@@ -194,7 +200,7 @@ def learned_frame(entries: Sequence[tuple[Mapping[str, object], Run]], value: Va
             continue
         ref = comparison.get(REFERENCE) or {}
         for est in (e for e in run.estimators if e in GRU_ESTIMATORS):
-            row: dict[str, object] = {"job": meta.get("job"), **settings(run, value), "estimator": est,
+            row: dict[str, object] = {"job": meta.get("job"), **settings(run, value, others), "estimator": est,
                                       "design": run.predictor_design or ""}
             for m in ("estimate_rmse_m", "max_position_error_m"):
                 row |= tables.stats_columns(f"diff_{m}", (paired.get(est) or {}).get(m))
@@ -214,9 +220,9 @@ def _name(row: Mapping) -> str:
 
 
 def _order(item: tuple) -> tuple:
-    """Rows in the order of :data:`ESTIMATORS`, each with compensation on before off."""
-    (est, design, comp), _ = item
-    return (ESTIMATORS.index(est) if est in ESTIMATORS else len(ESTIMATORS), est, design, not comp)
+    """Rows in the order of :data:`ESTIMATORS`, then design and variant, compensation on before off."""
+    (est, design, variant, comp), _ = item
+    return (ESTIMATORS.index(est) if est in ESTIMATORS else len(ESTIMATORS), est, design, variant, not comp)
 
 
 def _reference(g: pd.DataFrame) -> pd.Series:
@@ -231,19 +237,25 @@ def _reference(g: pd.DataFrame) -> pd.Series:
 def link_table(frame: pd.DataFrame) -> tables.Table:
     """Per (kind, modem, spacing): realised loss, mean delay, mean and peak AoI (and SNR, range) of the
     :func:`_reference` row (Markdown only; every row is in ``link_sweep.csv``)."""
-    picked = [(_reference(g), g) for _, g in frame.groupby(["kind", "leader", "modem", "spacing_m"], sort=False)]
+    keys = ["kind", "leader", "modem", "variant", "spacing_m"]
+    picked = [(_reference(g), g) for _, g in frame.groupby(keys, sort=False)]
     rows = pd.DataFrame([ref.to_dict() | {"of": f"{ref['estimator']}, compensation {_on(ref['compensation'])}"}
                          for ref, _ in picked])
-    rows = rows.sort_values(["kind", "modem", "spacing_m"], kind="stable").reset_index(drop=True)
+    rows = rows.sort_values(["kind", "modem", "variant", "spacing_m"], kind="stable").reset_index(drop=True)
     def number(c: str) -> tables.Cell:
         return lambda r: fmt(r[c])
     return tables.Table(None, rows, [
-        ("kind", tables.text("kind")), ("modem", tables.text("modem")),
+        ("kind", tables.text("kind")), ("modem", tables.text("modem")), *_variant_column(rows),
         ("spacing [m]", lambda r: f"{r['spacing_m']:g}"),
         ("realised loss", tables.stats_cell("realised_loss_rate")), ("mean delay [s]", number("delay_mean_s")),
         ("mean AoI [s]", tables.stats_cell("aoi_mean_s")), ("mean peak AoI [s]", tables.stats_cell("aoi_peak_s")),
         ("mean SNR [dB]", number("snr_mean_db")), ("mean range [m]", number("range_mean_m")),
         ("from", tables.text("of"))])
+
+
+def _variant_column(frame: pd.DataFrame) -> list[tuple[str, tables.Cell]]:
+    """The ``variant`` column, where the sweep varies other keys too (none otherwise)."""
+    return [("other settings", tables.text("variant"))] if (frame["variant"] != "").any() else []
 
 
 def _verdict(at: float, spacings: str, extra: str = "") -> str:
@@ -258,9 +270,9 @@ def estimator_tables(frame: pd.DataFrame, verdicts: pd.DataFrame) -> list[tuple[
     for (kind, leader, modem), g in frame.groupby(["kind", "leader", "modem"], sort=False):
         spacings = sorted(g["spacing_m"].unique())
         rows = []
-        for _, h in sorted(g.groupby(["estimator", "design", "compensation"], sort=False), key=_order):
+        for _, h in sorted(g.groupby(["estimator", "design", "variant", "compensation"], sort=False), key=_order):
             first = h.iloc[0]
-            row = {"estimator": _name(first), "compensation": _on(first["compensation"])}
+            row = {"estimator": _name(first), "variant": first["variant"], "compensation": _on(first["compensation"])}
             for L in spacings:
                 at = h[h["spacing_m"] == L]
                 for m in ("estimate_rmse_m", "max_position_error_m"):
@@ -274,7 +286,8 @@ def estimator_tables(frame: pd.DataFrame, verdicts: pd.DataFrame) -> list[tuple[
                     b["degrades_at_m"], b["spacings_m"],
                     f" (× {fmt(b['degrade_ratio'])})" if math.isfinite(b["degrade_ratio"]) else "")
             rows.append(row)
-        cols = [("estimator", tables.text("estimator")), ("delay compensation", tables.text("compensation"))]
+        cols = [("estimator", tables.text("estimator")), *_variant_column(g),
+                ("delay compensation", tables.text("compensation"))]
         for L in spacings:
             cols += [(f"estimate RMSE at {L:g} m", tables.text(f"estimate_rmse_m@{L:g}")),
                      (f"max error at {L:g} m", tables.text(f"max_position_error_m@{L:g}"))]
@@ -294,9 +307,9 @@ def learned_table(learned: pd.DataFrame) -> tables.Table:
             return text
         return cell
 
-    frame = learned.sort_values(["kind", "modem", "estimator", "compensation", "spacing_m"], kind="stable")
+    frame = learned.sort_values(["kind", "modem", "variant", "estimator", "compensation", "spacing_m"], kind="stable")
     return tables.Table(None, frame.reset_index(drop=True), [
-        ("kind", tables.text("kind")), ("modem", tables.text("modem")), ("estimator", _name),
+        ("kind", tables.text("kind")), ("modem", tables.text("modem")), *_variant_column(frame), ("estimator", _name),
         ("delay compensation", lambda r: _on(r["compensation"])), ("spacing [m]", lambda r: f"{r['spacing_m']:g}"),
         ("realised loss", lambda r: fmt(r["realised_loss_rate_mean"])),
         ("kf estimate RMSE [m]", lambda r: fmt(r["kf_estimate_rmse_m_mean"])),
@@ -316,10 +329,11 @@ def plots(frame: pd.DataFrame) -> list[Plot]:
             panels = []
             for modem, h in g.groupby("modem", sort=False):
                 lines = []
-                for _, line in h.groupby(["estimator", "design", "compensation"], sort=False):
+                for _, line in h.groupby(["estimator", "design", "variant", "compensation"], sort=False):
                     line = line.sort_values("spacing_m")
                     first = line.iloc[0]
-                    lines.append((f"{_name(first)}, compensation {_on(first['compensation'])}", first["estimator"],
+                    label = ", ".join(x for x in (_name(first), first["variant"]) if x)
+                    lines.append((f"{label}, compensation {_on(first['compensation'])}", first["estimator"],
                                   0 if first["compensation"] else 1, line["spacing_m"].to_numpy(float),
                                   *(line[f"{m}_{f}"].to_numpy(float) for f in ("mean", "ci_low", "ci_high"))))
                 panels.append((str(modem), lines))
@@ -344,14 +358,14 @@ def rule_text() -> str:
 
 
 def write(doc: Doc, outs: ReportDir, entries: Sequence[tuple[Mapping[str, object], Run]], value: Value,
-          level: int = 2) -> None:
+          others: Sequence[str] = (), level: int = 2) -> None:
     """The section: the link per modem and spacing, where each estimator breaks, learned prediction against kf,
     the figures (heading ``level``)."""
-    frame = estimator_frame(entries, value)
+    frame = estimator_frame(entries, value, others)
     if frame.empty:
         return
     verdicts = breaks(frame)
-    learned = learned_frame(entries, value)
+    learned = learned_frame(entries, value, others)
     outs.table(tables.Table("link_sweep", _counts_as_int(frame), []))
     outs.table(tables.Table("link_breaks", verdicts, []))
     doc.h(level, "Where each estimator breaks on the link")

@@ -186,8 +186,9 @@ def report_sweep(jobs: list[Job], target: Path, dirs: Sequence[Path]) -> Path:
         outs.table(comparison[0][1])
         if medium_sweep.applies(runs):  # a shared medium varies the MAC and relay too: its own section
             medium_sweep.write(doc, outs, [(_meta(r, params, root), r) for r in runs], job_value)
-        elif link_sweep.varies_link(runs, job_value):
-            link_sweep.write(doc, outs, [(_meta(r, params, root), r) for r in runs], job_value)
+        elif link_sweep.varies_link(runs, job_value):  # the other varying keys tell its jobs apart
+            link_others = [k for k in varying if k not in (*link_sweep.LINK_KEYS, *KIND_KEYS)]
+            link_sweep.write(doc, outs, [(_meta(r, params, root), r) for r in runs], job_value, link_others)
 
         doc.h(2, f"Metrics against {key}")
         for plot in plots:
