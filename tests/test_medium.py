@@ -150,3 +150,18 @@ def test_bad_medium_settings_are_refused_naming_the_keys(channel, keys):
     with pytest.raises(UserError) as err:
         run(channel, duration=20.0, episodes=1)
     assert all(k in str(err.value) for k in keys), str(err.value)
+
+
+def test_each_follower_knows_the_others_from_their_packets():
+    """Item 4: the newest packet a follower holds from every other vehicle, its age, and the separation it
+    believes from it. Under TDMA with no loss every packet arrives each frame (age 0 at the frame's instant),
+    and the believed separation is the true one; with loss the ages are whole frames and the belief lags."""
+    _, rec = run(ChannelConfig(loss_rate=0.0, mac=MacKind.tdma), duration=60.0, episodes=2)
+    m = rec.medium
+    np.testing.assert_array_equal(np.nan_to_num(m["heard_age_s"]), 0.0)
+    np.testing.assert_allclose(m["believed_sep_m"], m["true_sep_m"], rtol=1e-12)
+    _, lossy = run(ChannelConfig(loss_rate=0.5, mac=MacKind.tdma), duration=300.0, episodes=2)
+    age = lossy.medium["heard_age_s"][:, 5:]
+    ages = np.unique(np.round(age[np.isfinite(age)], 9))
+    assert set(ages) <= set(4.0 * np.arange(60)) and ages.max() >= 8.0  # whole frames, some of two or more
+    assert np.nanmax(np.abs(lossy.medium["believed_sep_m"] - lossy.medium["true_sep_m"])) > 1.0

@@ -213,5 +213,32 @@ def decide_frame(link: Link | None, medium: Medium | None, m: int, k: int, dt: f
         d, snr, delay = out["range_m"], out["snr_db"], out["delay_s"]
         packets["cause"][:, m], packets["relayed"][:, m] = out["cause"], out["relayed"]
         medium_out["pair_cause"][:, m] = out["pair_cause"]
+        believed_separation(medium_out, m, k * dt, pos, out["pair_cause"] == OK, received[:, k])
     link_out["range_m"][:, m], link_out["snr_db"][:, m] = d, snr
     packets["delay_s"][:, m], packets["arrival"][:, m] = delay, arrival_steps(k, delay, dt)
+
+
+def believed_separation(medium_out: dict, m: int, t: float, pos: np.ndarray, good: np.ndarray,
+                        leader_rx: np.ndarray) -> None:
+    """What each follower knows of the others (issue 19 item 4), at frame m: the newest packet it holds from every
+    other vehicle (a follower's own state; the leader's, direct or relayed), its position and stamp, and from them
+    the separation the follower believes, |p_i - p_j(newest packet)|, next to the true one. The positions are those
+    at the frame's broadcast instant (a packet's own stamp is up to a frame later; the vehicles move about 6 m in
+    a frame). Writes ``medium_out["heard_age_s"] (B, P, N, N)`` [sender, receiver] (NaN: nothing heard yet),
+    ``"believed_sep_m"`` and ``"true_sep_m"`` ``(B, P, F)`` (the smallest over the follower's neighbours)."""
+    B, N, _ = pos.shape
+    if "_heard_pos" not in medium_out:
+        medium_out["_heard_pos"] = np.full((B, N, N, 3), np.nan)  # [sender, receiver]
+        medium_out["_heard_t"] = np.full((B, N, N), np.nan)
+    heard_pos, heard_t = medium_out["_heard_pos"], medium_out["_heard_t"]
+    got = good.copy()
+    got[:, 0, 1:] = leader_rx  # the leader's state reached follower i directly or by relay
+    np.copyto(heard_pos, np.broadcast_to(pos[:, :, None, :], heard_pos.shape), where=got[..., None])
+    heard_t[got] = t
+    medium_out["heard_age_s"][:, m] = t - heard_t
+    others = ~np.eye(N, dtype=bool)[None]  # (1, j, i)
+    believed = np.linalg.norm(pos[:, None, :, :] - heard_pos, axis=-1)  # (B, j, i): receiver i to its copy of j
+    true = np.linalg.norm(pos[:, None, :, :] - pos[:, :, None, :], axis=-1)
+    # fmin ignores NaN (a neighbour not heard yet) and gives NaN only when nothing was heard at all
+    medium_out["believed_sep_m"][:, m] = np.fmin.reduce(np.where(others, believed, np.nan)[:, :, 1:], axis=1)
+    medium_out["true_sep_m"][:, m] = np.where(others, true, np.inf)[:, :, 1:].min(1)

@@ -76,7 +76,8 @@ class Record:
     # channel=acoustic, every row, per broadcast and follower (B, P, F): "received" (the loop's decisions),
     # "range_m" (at transmit time), "snr_db" (the packet's, faded)
     link: dict[str, np.ndarray] | None = None
-    # channel.mac=aloha|tdma: "pair_cause" (B, P, N, N) [sender, receiver] of every packet (sim.medium.CAUSES)
+    # channel.mac=aloha|tdma: "pair_cause" (B, P, N, N) [sender, receiver] of every packet (sim.medium.CAUSES),
+    # "heard_age_s" (B, P, N, N), "believed_sep_m" and "true_sep_m" (B, P, F) (sim.medium.believed_separation)
     medium: dict[str, np.ndarray] | None = None
     # every row, per broadcast and follower (B, P, F): "delay_s" (stamp to decode), "arrival" (the control step it
     # is used from, sim.delivery; beyond the run: never), "received", "fused" (received, arrived within the run and
@@ -137,7 +138,8 @@ def rollout(
     if inputs.medium is not None:
         packets["cause"] = np.zeros((B, P, F), np.int8)
         packets["relayed"] = np.zeros((B, P, F), bool)
-        medium_out = {"pair_cause": np.zeros((B, P, N, N), np.int8)}
+        medium_out = {"pair_cause": np.zeros((B, P, N, N), np.int8), "heard_age_s": np.full((B, P, N, N), np.nan),
+                      "believed_sep_m": np.full((B, P, F), np.nan), "true_sep_m": np.full((B, P, F), np.nan)}
     if backend == "numba":
         from uuvgrukf.sim import fast
 
@@ -162,6 +164,8 @@ def rollout(
     if link_out is not None:
         link_out["received"] = rx
     packets["received"] = rx
+    if medium_out is not None:  # the medium's own working state
+        medium_out = {k: v for k, v in medium_out.items() if not k.startswith("_")}
     packets["fused"] = rx & fused_slots(packets["arrival"], T)
     plan_rows = params.plan_rows[rows]
     return Record(

@@ -328,7 +328,10 @@ def link_summary(links: list[dict], names: list[str], table: pd.DataFrame, T: in
     also ``lost_by_cause`` (the leader's own packets to the follower lost to the channel, a collision or the
     follower's own transmission, ``deaf``), ``relay_share`` (of the leader's states it received, the share that
     came by relay) and ``leader_info_loss`` (the leader's broadcasts that reached it neither directly nor by relay:
-    ``loss_rate``, which counts after the relay)."""
+    ``loss_rate``, which counts after the relay), ``min_separation_believed_m`` (the smallest distance to another
+    vehicle the follower believed at a frame, from its newest packet of each, :func:`uuvgrukf.sim.medium.
+    believed_separation`) next to ``min_separation_true_m`` (the true one at the same frames); both per episode
+    the smallest, then the mean over episodes."""
     cat = {k: np.concatenate([c[k] for c in links], axis=1) for k in links[0]}
     F = cat["received"].shape[-1]
     x = table[table.quantity == "x"]
@@ -355,6 +358,10 @@ def link_summary(links: list[dict], names: list[str], table: pd.DataFrame, T: in
                                       for code, name in enumerate(medium.CAUSES) if code != medium.OK},
                     "relay_share": float(relayed[rx].mean()) if rx.any() else None,
                     "leader_info_loss": float(1.0 - rx.mean()) if rx.size else None,
+                    # per episode the smallest over the frames, then the mean over episodes
+                    "min_separation_believed_m": float(np.nanmean(np.fmin.reduce(
+                        cat["believed_sep_m"][s, :, :, f], axis=1))),
+                    "min_separation_true_m": float(np.mean(cat["true_sep_m"][s, :, :, f].min(1))),
                 }
         out[name] = per
     return out
@@ -531,6 +538,8 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
         leader_saturated.append(rec.metrics["saturated_fraction"][:n, 0])  # the same in every row
         leader_depth.append(rec.metrics["min_depth_m"][:n, 0])
         packets = {**rec.packets, **(rec.link or {})}
+        if rec.medium is not None:  # the separation each follower believed at each frame, and the true one
+            packets |= {k: rec.medium[k] for k in ("believed_sep_m", "true_sep_m")}
         links.append({k: v.reshape(len(names), n, *v.shape[1:]) for k, v in packets.items()})
         if first < ev.save_timeseries:
             saved.append((first, n, rec))  # the record holds the saved rows only
