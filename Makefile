@@ -8,7 +8,7 @@ PIP_ARGS ?=
 ARGS    ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow lint bench demo sweep paper estimators plant families link clean
+.PHONY: help setup test test-slow lint bench demo sweep paper estimators plant families link mac clean
 DEMO_RUN  := data/runs/demo
 SWEEP_DIR := data/sweeps/loss_rate
 PAPER_RUN := data/runs/paper
@@ -131,6 +131,37 @@ link: $(STAMP) ## the acoustic modems x spacing 10/200/1000 m x delay compensati
 	$(LINK_EVAL) $(LINK_RES) $(LINK_SPIRAL) hydra.sweep.dir=$(LINK_DIR)/sweep/residual_spiral
 	$(BIN)/uuvgrukf report $(LINK_DIR)/sweep
 	@echo "report: $(LINK_DIR)/sweep/report/report.md"
+
+# make mac (issue 19): three followers on a shared half-duplex medium. UUV2 and UUV3 500 m aft-port and
+# aft-starboard, UUV4 866 m astern (500 m behind both), on a quiet modem (channel.source_level_db=145, CHOSEN): the
+# leader's packets reach UUV2 and UUV3 nearly always and UUV4 about a third of the time, and UUV4 hears its
+# neighbours nearly always, the case relay is for. The PSK Micro-Modem (T_tx 0.35 s) and the S2C modem (0.053 s) x
+# aloha/tdma (TDMA slots by the rule: T_tx + 866 m/c + guard) x relay off/on, kf and gru_kf (a GRU trained here on
+# drawn yo-yo leaders), on drawn yo-yo leaders that keep their heading. The defaults (40 drawn plans x 900 s per job,
+# 8 jobs) took 3 min 16 s on this 2-core machine from an empty kernel cache (generate compiles the loop: 93 s), 2 min
+# 2 s with it warm
+MAC_DIR          := data/mac
+MAC_DATA         := paths.dataset=$(MAC_DIR)/leader.parquet paths.model=$(MAC_DIR)/gru.pt
+MAC_EPISODES     ?= 40
+MAC_DURATION     ?= 900
+MAC_GEN_EPISODES ?= 48
+MAC_CHANNELS     ?= micromodem_psk,s2c
+MAC_SOURCE_LEVEL ?= 145
+MAC_ARGS         ?=
+MAC_FORMATION    := "formation.offsets=[[-433,-250,0],[-433,250,0],[-866,0,0]]" \
+	"scenario.followers_init=[[-436.3,-254,12,0,0,1.5],[-430.3,255,8,0,0,1.5],[-869,4,12,0,0,1.5]]"
+mac: $(STAMP) ## three followers on a shared medium: aloha/tdma x relay off/on x two modems, kf and gru_kf: where relay pays
+	$(BIN)/uuvgrukf generate "generate.families=[yoyo]" scenario.yoyo.legs=false generate.episodes=$(MAC_GEN_EPISODES) \
+		scenario.duration_s=$(MAC_DURATION) $(MAC_DATA) hydra.run.dir=$(MAC_DIR)/logs/generate
+	$(BIN)/uuvgrukf train $(MAC_DATA) hydra.run.dir=$(MAC_DIR)/logs/train
+	rm -rf $(MAC_DIR)/sweep
+	$(BIN)/uuvgrukf evaluate -m $(MAC_DATA) channel=$(MAC_CHANNELS) channel.source_level_db=$(MAC_SOURCE_LEVEL) \
+		channel.mac=aloha,tdma channel.relay=false,true scenario=yoyo scenario.yoyo.legs=false $(MAC_FORMATION) \
+		evaluate.leader=drawn evaluate.episodes=$(MAC_EPISODES) scenario.duration_s=$(MAC_DURATION) \
+		"evaluate.estimators=[kf,gru_kf]" hydra/launcher=joblib hydra.sweep.dir=$(MAC_DIR)/sweep evaluate.progress=false \
+		$(MAC_ARGS)
+	$(BIN)/uuvgrukf report $(MAC_DIR)/sweep
+	@echo "report: $(MAC_DIR)/sweep/report/report.md"
 
 clean: ## remove generated data (keeps .venv)
 	rm -rf data/leader.parquet data/models data/runs data/sweeps data/logs data/paper data/estimators data/plant data/families

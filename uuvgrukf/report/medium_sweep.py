@@ -267,6 +267,10 @@ def draw_paired(path, panels: Sequence[tuple[str, Sequence[tuple[str, np.ndarray
             dx = (i - (len(series) - 1) / 2) * 0.12
             ax.errorbar(x + dx, mean, yerr=np.stack([mean - lo, hi - mean]), fmt="o", markersize=4, capsize=2.5,
                         linewidth=0.9, color=f"C{i % 10}", label=label)
+        top = max((float(np.nanmax(np.abs(np.concatenate([lo, hi])))) for _, _, lo, hi in series
+                   if np.isfinite(np.concatenate([lo, hi])).any()), default=0.0)
+        if top > 0:  # the far follower's difference dwarfs the near ones': linear within 1 % of the largest
+            ax.set_yscale("symlog", linthresh=0.01 * top)
         ax.axhline(0.0, color="0.4", linewidth=0.8)
         ax.set_xticks(x, labels, fontsize=7)
         ax.set_title(name, fontsize=9)
@@ -299,7 +303,8 @@ def paired_plots(frame: pd.DataFrame) -> list[Plot]:
                             f"Relay on − relay off, per episode of the same plan and draws: the {what}, mean with "
                             f"its Student-t 95 % interval, per follower (worst: the worst follower of each "
                             f"episode), one panel per modem, one series per MAC and estimator; below zero, the "
-                            f"relay lowers it."))
+                            f"relay lowers it. Symmetric-log axis, linear within 1 % of the panel's largest "
+                            f"value."))
     return out
 
 
@@ -352,7 +357,8 @@ def write(doc: Doc, outs: ReportDir, entries: Sequence[tuple[Mapping[str, object
         outs.table(tables.Table("medium_relay", paired, []))
         doc.p("**Where relay pays.** Relay on − relay off, per episode of the same plan and the same draws "
               "(`tables/medium_relay.csv`): mean [Student-t 95 % interval] of the difference, and in % of relay "
-              "off's mean; per follower, and for the worst follower of each episode. The rule "
+              "off's mean; per follower, and for the worst follower of each episode (its information loss: the "
+              "mean over the followers, as in the comparison). The rule "
               "(`uuvgrukf/report/medium_sweep.py`): relay **pays** where the whole interval of the difference of "
               "the leader-estimate RMSE, or else of the mean AoI, lies below 0, **costs** where it lies above 0, "
               "**even** otherwise.")
