@@ -26,7 +26,7 @@ $(STAMP): pyproject.toml
 setup: $(STAMP) ## create .venv and install the package with its dev and sweep extras
 
 test: $(STAMP) ## the fast test suite (slow checks excluded)
-	$(BIN)/python -m pytest -q $(ARGS)
+	$(BIN)/python -m pytest -q --durations=15 $(ARGS)
 
 test-slow: $(STAMP) ## only the slow checks: full 1500 s scenarios, submitit
 	$(BIN)/python -m pytest -q -m slow $(ARGS)
@@ -164,4 +164,5 @@ mac: $(STAMP) ## three followers on a shared medium: aloha/tdma x relay off/on x
 	@echo "report: $(MAC_DIR)/sweep/report/report.md"
 
 clean: ## remove generated data (keeps .venv)
-	rm -rf data/leader.parquet data/models data/runs data/sweeps data/logs data/paper data/estimators data/plant data/families
+	rm -rf data/leader.parquet data/models data/runs data/sweeps data/logs data/paper data/estimators data/plant data/families \
+		data/link data/link_lossy data/mac
