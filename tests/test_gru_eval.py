@@ -77,3 +77,26 @@ def test_r_gru_is_never_below_the_packet_noise(tiny_model):
     floor = expand_groups([0.25, 1e-4, 2.5e-3, 4e-6]) + expand_groups(NOISE) ** 2
     np.testing.assert_allclose(summary["r_gru_floor"], floor)
     assert np.all(np.asarray(summary["r_gru"]) >= floor)
+
+
+def test_the_coverage_check_compares_the_plans_evaluate_flies():
+    """The scenario's ranges come from the plans it flies, so a GRU trained on heading-keeping yo-yo plans is in
+    range on them (the spiral's parameters, which every kind used to be compared by, would flag a yaw rate) and
+    out of range on the spiral."""
+    from dataclasses import replace
+
+    from conftest import short_config
+
+    from uuvgrukf.config import EvaluateConfig, Features, LeaderMode, ScenarioKind, validate
+    from uuvgrukf.predictor.coverage import out_of_distribution
+    from uuvgrukf.stages.evaluate import plan_ranges
+
+    base = short_config(300.0, evaluate=replace(EvaluateConfig(), episodes=4, leader=LeaderMode.drawn))
+    yoyo = replace(base, scenario=replace(base.scenario, kind=ScenarioKind.yoyo))
+    validate(yoyo)
+    trained = plan_ranges(yoyo)
+    assert trained["yaw_rate"] == [0.0, 0.0] and trained["dive_rate"][0] < 0 < trained["dive_rate"][1]
+    assert out_of_distribution(trained, yoyo, Features.increment, plan_ranges(yoyo)) == []
+    spiral = replace(base, evaluate=replace(base.evaluate, leader=LeaderMode.nominal))
+    lines = out_of_distribution(trained, spiral, Features.increment, plan_ranges(spiral))
+    assert any("yaw rate" in line for line in lines), lines

@@ -20,5 +20,5 @@ TIMESERIES_COLUMNS = (
     "episode", "estimator", "vehicle", "t", *QUANTITIES, *(f"e_{q}" for q in QUANTITIES),
     *(f"hat_{q}" for q in QUANTITIES), "yaw_cmd", "dive_cmd", "broadcast", "received", *TAU_COLUMNS, "saturated",
     "aoi_s", "packet_delay_s", "packet_arrival_t", "packet_range_m", "packet_snr_db", "packet_fused",
-    "packet_relayed", "packet_lost_cause",
+    "packet_relayed", "packet_lost_cause", "packet_direct_cause",
 )

@@ -30,20 +30,24 @@ def training_ranges(states: np.ndarray) -> dict[str, list[float]]:
 
 
 def scenario_values(cfg: Config) -> dict[str, list[float]]:
-    """The evaluate scenario's own ranges (a single plan: degenerate ranges except depth)."""
+    """The paper's spiral's own ranges from its parameters (a single plan: degenerate ranges except depth); evaluate
+    uses the ranges of the plans it flies instead (:func:`training_ranges` of the plan states), right for every
+    kind and for drawn plans."""
     s = cfg.scenario
     z_end = s.start[2] + s.dive_rate * s.duration_s
     return {"speed": [s.radius * abs(s.yaw_rate)] * 2, "yaw_rate": [s.yaw_rate] * 2,
             "dive_rate": [s.dive_rate] * 2, "depth": [min(s.start[2], z_end), max(s.start[2], z_end)]}
 
 
-def out_of_distribution(trained: dict[str, list[float]] | None, cfg: Config, features: Features) -> list[str]:
-    """One line per scenario quantity outside the trained range (empty: inside, or nothing to compare)."""
+def out_of_distribution(trained: dict[str, list[float]] | None, cfg: Config, features: Features,
+                        values: dict[str, list[float]] | None = None) -> list[str]:
+    """One line per scenario quantity outside the trained range (empty: inside, or nothing to compare).
+    ``values``: the scenario's ranges (default :func:`scenario_values`, the spiral's parameters)."""
     if not trained:
         return ["the checkpoint records no training ranges; retrain with this version to have them checked"]
     compare = [q for q in QUANTITIES if q != "depth" or features is Features.absolute]
     out = []
-    for q, (lo_s, hi_s) in scenario_values(cfg).items():
+    for q, (lo_s, hi_s) in (scenario_values(cfg) if values is None else values).items():
         if q not in compare or q not in trained:
             continue
         lo, hi = trained[q]

@@ -223,11 +223,22 @@ def gru_calibration(cfg: Config, predictor) -> dict:
             "predictor_design": "next"}
 
 
+def plan_ranges(cfg: Config) -> dict[str, list[float]]:
+    """The ranges of the leader plans this evaluate flies (every episode; drawn or nominal), over every step:
+    what the GRU's training ranges are compared with (:mod:`uuvgrukf.predictor.coverage`)."""
+    from uuvgrukf.predictor.coverage import training_ranges
+
+    E = cfg.evaluate.episodes
+    leaders = drawn_episodes(cfg, range(E)) if cfg.evaluate.leader is LeaderMode.drawn else nominal_episodes(cfg, E)
+    plan = build_params(cfg, leaders, with_followers=False).plan
+    return training_ranges(np.concatenate([plan.eta, plan.eta_dot], -1).reshape(-1, 10))
+
+
 def training_coverage(cfg: Config, predictor) -> list[str]:
     """Where the scenario lies outside the GRU's training ranges, one line each (logged as warnings)."""
     if predictor is None or not hasattr(predictor, "ranges"):  # no GRU, or a test double without a card
         return []
-    lines = out_of_distribution(predictor.ranges, cfg, predictor.features)
+    lines = out_of_distribution(predictor.ranges, cfg, predictor.features, plan_ranges(cfg))
     for line in lines:
         log.warning("warning: out of distribution: %s", line)
     return lines
@@ -458,8 +469,9 @@ def packet_columns(rec: Record, batch_rows: np.ndarray) -> dict[str, np.ndarray]
     packet it fused (MATH §12.5; t = 0 counts as a packet, as in the metrics), and at each broadcast instant the
     packet stamped there: ``packet_delay_s`` (stamp to decode), ``packet_arrival_t`` (the time it was used from;
     NaN: not within the run), ``packet_range_m`` and ``packet_snr_db`` (channel=acoustic; NaN otherwise),
-    ``packet_fused``, ``packet_relayed`` (channel.relay) and ``packet_lost_cause`` (channel, collision, deaf; empty
-    when received or no packet)."""
+    ``packet_fused``, ``packet_relayed`` (channel.relay), ``packet_lost_cause`` (channel, collision, deaf; empty
+    when the leader's state was received, directly or relayed, or no packet) and ``packet_direct_cause`` (the
+    leader's own packet: ok, channel, collision or deaf, whatever the relay did)."""
     T = rec.t.size
     R = batch_rows.size
     pk = {k: v[batch_rows] for k, v in rec.packets.items()}  # (R, P, F)
@@ -494,6 +506,9 @@ def packet_columns(rec: Record, batch_rows: np.ndarray) -> dict[str, np.ndarray]
     names = np.array(["", *medium.CAUSES])  # index code + 1: "" for none, "ok" is never written (received: -1)
     cols["packet_lost_cause"] = pd.Categorical(names[code.transpose(order).ravel() + 1],
                                                categories=["", *medium.CAUSES[1:]])
+    code[:, bsteps, 1:] = cause  # the direct packet's own fate, also when a relay delivered the state
+    cols["packet_direct_cause"] = pd.Categorical(names[code.transpose(order).ravel() + 1],
+                                                 categories=["", *medium.CAUSES])
     return cols
 
 
