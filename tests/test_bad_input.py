@@ -74,6 +74,10 @@ BAD_INPUT = [
      ("channel.bitrate_bps", "channel.packet_bytes", "channel.broadcast_period_s")),
     ("evaluate", ["channel.delay_s=-0.5"], ("channel.delay_s",)),
     ("evaluate", ["channel=s2c", "channel.delay_s=0.5"], ("channel.delay_s",)),
+    # issue 19: the shared medium (the slot rule is checked when the run is set up, after the config)
+    ("evaluate", ["channel.mac=tdma", "channel.slot_s=0.1"], ("channel.slot_s", "channel.guard_s")),
+    ("evaluate", ["channel.mac=tdma", "channel.slot_s=fast"], ("channel.slot_s",)),
+    ("evaluate", ["channel.relay=true"], ("channel.relay", "channel.mac")),
     # (the reason is named too: an unknown key's Hydra error also names the key)
 ]
 
