@@ -41,12 +41,12 @@ def ideal_cfg(duration_s: float, plant: PlantConfig, current: bool = True, episo
                    evaluate=replace(EvaluateConfig(), estimators=["ideal"], episodes=episodes, progress=False))
 
 
-def run(cfg: Config, episode_ids=None, n: int = 1):
+def run(cfg: Config, episode_ids=None, n: int = 1, backend: str = "numpy"):
     p = build_params(cfg, nominal_episodes(cfg, n), episode_ids=episode_ids)
     eta0, eta_dot0 = initial_state(cfg, p)
     T, F = p.n_steps, p.n_vehicles - 1
     inputs = RolloutInputs(broadcast=np.zeros(T, bool), received=np.zeros((p.batch, T, F), bool))
-    return rollout(p, Ideal(), eta0, eta_dot0, inputs)
+    return rollout(p, Ideal(), eta0, eta_dot0, inputs, backend=backend)
 
 
 def random_state(rng: np.random.Generator, shape=(4, 3)):
@@ -231,7 +231,8 @@ def test_holding_tau_instead_of_u_lin_changes_the_run_by_about_a_centimetre():
 
 def test_hydro_substeps_converge():
     cfg = ideal_cfg(40.0, HYDRO)
-    one, ten = run(cfg), run(replace(cfg, plant=replace(HYDRO, substeps=10)))
+    # the compiled loop (equal to the numpy one: tests/test_backends.py::test_plants)
+    one, ten = run(cfg, backend="numba"), run(replace(cfg, plant=replace(HYDRO, substeps=10)), backend="numba")
     assert np.abs(one.eta[..., :3] - ten.eta[..., :3]).max() < 1e-4
 
 

@@ -69,14 +69,13 @@ class FakeResidual:
 def truth_residual(rec_leader: np.ndarray, dt: float, offset: float = 0.0):
     """Residuals from the true future: the anchor is found in the leader record by its exact state."""
     def rho(windows):
-        out = np.empty((len(windows), len(H), 10))
-        for i, w in enumerate(windows):
-            anchor = w[-1]
+        anchors = np.stack([w[-1] for w in windows])
+        futs = np.empty((len(windows), len(H), 10))
+        for i, anchor in enumerate(anchors):
             k = int(np.argmin(np.abs(rec_leader - anchor).sum(-1)))
-            fut = np.stack([rec_leader[min(k + round(h / dt), len(rec_leader) - 1)] for h in H])
-            fut = fut + np.array([offset] + [0.0] * 9)
-            out[i] = residual_targets(anchor[None], fut[None], list(H), dt)[0]
-        return out
+            futs[i] = np.stack([rec_leader[min(k + round(h / dt), len(rec_leader) - 1)] for h in H])
+        futs = futs + np.array([offset] + [0.0] * 9)
+        return residual_targets(anchors, futs, list(H), dt)  # one batched kinematic prediction
     return rho
 
 

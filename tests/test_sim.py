@@ -14,12 +14,12 @@ from uuvgrukf.sim.rollout import NonFiniteStateError, RolloutInputs, rollout
 from uuvgrukf.stages.generate import draw_episodes
 
 
-def run(cfg: Config, episodes: Episodes, followers: bool = True):
+def run(cfg: Config, episodes: Episodes, followers: bool = True, backend: str = "numpy"):
     p = build_params(cfg, episodes, with_followers=followers)
     eta0, eta_dot0 = initial_state(cfg, p)
     T, F = p.n_steps, p.n_vehicles - 1
     inputs = RolloutInputs(broadcast=np.zeros(T, bool), received=np.zeros((p.batch, T, F), bool))
-    return rollout(p, Ideal(), eta0, eta_dot0, inputs)
+    return rollout(p, Ideal(), eta0, eta_dot0, inputs, backend=backend)
 
 
 def calm(cfg: Config) -> Config:
@@ -69,8 +69,9 @@ def test_same_seed_same_arrays_and_seed_changes_draws():
 
 def test_rk4_substeps_converge():
     cfg = short_config(300.0)
-    one = run(cfg, nominal_episodes(cfg))
-    ten = run(replace(cfg, plant=replace(cfg.plant, substeps=10)), nominal_episodes(cfg))
+    # the compiled loop (equal to the numpy one: tests/test_backends.py), ten substeps of 300 s in seconds
+    one = run(cfg, nominal_episodes(cfg), backend="numba")
+    ten = run(replace(cfg, plant=replace(cfg.plant, substeps=10)), nominal_episodes(cfg), backend="numba")
     assert np.abs(one.eta[..., :3] - ten.eta[..., :3]).max() < 1e-4
 
 
