@@ -165,3 +165,28 @@ def test_each_follower_knows_the_others_from_their_packets():
     ages = np.unique(np.round(age[np.isfinite(age)], 9))
     assert set(ages) <= set(4.0 * np.arange(60)) and ages.max() >= 8.0  # whole frames, some of two or more
     assert np.nanmax(np.abs(lossy.medium["believed_sep_m"] - lossy.medium["true_sep_m"])) > 1.0
+
+
+def test_summary_json_reports_the_medium_per_follower(tmp_path):
+    import json
+
+    ch = ChannelConfig(loss_rate=0.3, mac=MacKind.tdma, relay=True)
+    cfg = short_config(200.0, channel=ch, evaluate=replace(EvaluateConfig(), episodes=2, estimators=["kf"],
+                                                             progress=False))
+    validate(cfg)
+    evaluate.run_evaluate(cfg, tmp_path / "run")
+    link = json.loads((tmp_path / "run" / "summary.json").read_text())["link"]["kf"]
+    rec = evaluate.simulate(cfg, show_progress=False)[0]
+    for f, name in enumerate(("UUV2", "UUV3")):
+        got = link[name]
+        cause = rec.packets["cause"][..., f]
+        assert got["lost_by_cause"] == {"channel": int((cause == medium.CHANNEL).sum()),
+                                        "collision": int((cause == medium.COLLISION).sum()),
+                                        "deaf": int((cause == medium.DEAF).sum())}
+        rx = rec.packets["received"][..., f]
+        assert got["leader_info_loss"] == pytest.approx(1 - rx.mean(), abs=1e-12)
+        assert got["relay_share"] == pytest.approx(rec.packets["relayed"][..., f][rx].mean(), abs=1e-12)
+        age = rec.medium["heard_age_s"][..., 0, f + 1]
+        assert got["neighbour_age_mean_s"]["leader"] == pytest.approx(np.nanmean(age), rel=1e-12)
+        assert set(got["neighbour_age_mean_s"]) == {"leader", "UUV3" if f == 0 else "UUV2"}
+    assert link["UUV2"]["relay_share"] > 0 and link["UUV3"]["relay_share"] == 0

@@ -328,6 +328,12 @@ def slot_swing(cfg: Config) -> str | None:
             f"the heading)")
 
 
+def _nanmean(a: np.ndarray) -> float | None:
+    """The mean of the finite values, None when there is none."""
+    a = a[np.isfinite(a)]
+    return float(a.mean()) if a.size else None
+
+
 def link_summary(links: list[dict], names: list[str], table: pd.DataFrame, T: int) -> dict:
     """Per estimator and follower, over every episode and broadcast: ``loss_rate`` (packets not received),
     ``delay_mean_s`` (stamp to decode, received packets; the fusion uses it rounded up to the control step),
@@ -342,7 +348,8 @@ def link_summary(links: list[dict], names: list[str], table: pd.DataFrame, T: in
     ``loss_rate``, which counts after the relay), ``min_separation_believed_m`` (the smallest distance to another
     vehicle the follower believed at a frame, from its newest packet of each, :func:`uuvgrukf.sim.medium.
     believed_separation`) next to ``min_separation_true_m`` (the true one at the same frames); both per episode
-    the smallest, then the mean over episodes."""
+    the smallest, then the mean over episodes, and ``neighbour_age_mean_s`` (per other vehicle, the mean age of the
+    newest packet the follower holds from it, at the frames)."""
     cat = {k: np.concatenate([c[k] for c in links], axis=1) for k in links[0]}
     F = cat["received"].shape[-1]
     x = table[table.quantity == "x"]
@@ -373,6 +380,10 @@ def link_summary(links: list[dict], names: list[str], table: pd.DataFrame, T: in
                     "min_separation_believed_m": float(np.nanmean(np.fmin.reduce(
                         cat["believed_sep_m"][s, :, :, f], axis=1))),
                     "min_separation_true_m": float(np.mean(cat["true_sep_m"][s, :, :, f].min(1))),
+                    # the age of the follower's newest packet from each other vehicle at the frames, mean
+                    "neighbour_age_mean_s": {
+                        ("leader" if j == 0 else f"UUV{j + 1}"): _nanmean(cat["heard_age_s"][s, :, :, j, f + 1])
+                        for j in range(F + 1) if j != f + 1},
                 }
         out[name] = per
     return out
@@ -554,7 +565,7 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
         leader_depth.append(rec.metrics["min_depth_m"][:n, 0])
         packets = {**rec.packets, **(rec.link or {})}
         if rec.medium is not None:  # the separation each follower believed at each frame, and the true one
-            packets |= {k: rec.medium[k] for k in ("believed_sep_m", "true_sep_m")}
+            packets |= {k: rec.medium[k] for k in ("believed_sep_m", "true_sep_m", "heard_age_s")}
         links.append({k: v.reshape(len(names), n, *v.shape[1:]) for k, v in packets.items()})
         if first < ev.save_timeseries:
             saved.append((first, n, rec))  # the record holds the saved rows only
