@@ -285,7 +285,7 @@ def test_age_of_information_under_bernoulli_loss_matches_the_closed_forms(D):
         assert abs(m["aoi_mean_s"].mean() / (D + T * (1 + p) / (2 * (1 - p))) - 1) < 0.02, m["aoi_mean_s"].mean()
         assert abs(m["aoi_peak_s"].mean() / (D + T / (1 - p)) - 1) < 0.02, m["aoi_peak_s"].mean()
         if D > 0:
-            from uuvgrukf.stages.evaluate import packet_columns
+            from uuvgrukf.stages.packets import packet_columns
 
             aoi = packet_columns(rec, np.arange(2))["aoi_s"].reshape(2, 3, -1)[:, 1:]  # (rows, followers, T)
             np.testing.assert_allclose(aoi.mean(-1) + cfg.scenario.dt / 2, m["aoi_mean_s"][:2], rtol=1e-12)

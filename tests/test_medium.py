@@ -21,7 +21,7 @@ from uuvgrukf.config import (
 )
 from uuvgrukf.errors import UserError
 from uuvgrukf.sim import medium
-from uuvgrukf.stages import evaluate
+from uuvgrukf.stages import evaluate, packets
 
 FAST = dict(bitrate_bps=4800.0, preamble_s=0.0, header_bytes=0)  # 32 B on the air for 53.3 ms (an S2C-class modem)
 
@@ -85,7 +85,7 @@ def test_unslotted_aloha_loses_the_closed_forms_share():
 
 def test_a_follower_transmitting_when_the_leaders_packet_arrives_never_decodes_it():
     cfg, rec = run(ChannelConfig(loss_rate=0.0, mac=MacKind.aloha), episodes=3)
-    drawn = evaluate.draw_medium(cfg, 3, 3)
+    drawn = packets.draw_medium(cfg, 3, 3)
     off = drawn["offsets"]  # (E, P, N): the leader at 0, each follower's own start
     tau = cfg.channel.airtime_s
     d = rec.link["range_m"][:3]  # the leader's range at each follower, at transmit time (E, P, F)

@@ -20,7 +20,7 @@ from uuvgrukf.report import medium_sweep as MS
 from uuvgrukf.report.load import discover, load_run, read_saved
 from uuvgrukf.report.sweep import job_value
 from uuvgrukf.sim import medium
-from uuvgrukf.stages import evaluate
+from uuvgrukf.stages import evaluate, packets
 
 PSK = dict(kind=ChannelKind.acoustic, loss_rate=0.0, bitrate_bps=5300.0, bandwidth_hz=5000.0, preamble_s=0.3,
            header_bytes=0, processing_s=0.0)  # conf/channel/micromodem_psk.yaml: T_tx = 0.348 s, many collisions
@@ -58,7 +58,7 @@ def test_the_recomputed_timing_causes_are_the_loops_on_every_link():
         np.testing.assert_array_equal(got, want)
         timing += int((want != medium.OK).sum())
     assert timing > 200
-    np.testing.assert_array_equal(M.episode_offsets(cfg, 1, N), evaluate.draw_medium(cfg, 3, N)["offsets"][1])
+    np.testing.assert_array_equal(M.episode_offsets(cfg, 1, N), packets.draw_medium(cfg, 3, N)["offsets"][1])
 
 
 def test_the_timeline_frame_agrees_with_the_recorded_causes(runs):

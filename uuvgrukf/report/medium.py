@@ -23,7 +23,7 @@ timing with probability 1 - (1 - 2 tau / T)^(n - 1) exactly (1 - exp(-2 (n - 1) 
 for small tau / T), beside the realised share with its Wilson 95 % interval.
 
 The timeline (:func:`frame_timeline`): the frame's start offsets are redrawn from the run's config
-(:func:`uuvgrukf.stages.evaluate.draw_medium`, the stream "medium"; TDMA's slots are fixed), the vehicles'
+(:func:`uuvgrukf.stages.packets.draw_medium`, the stream "medium"; TDMA's slots are fixed), the vehicles'
 positions at the broadcast instant come from the saved time series, and the timing causes (collision, deaf) of
 every link are recomputed by the loop's own rule (:meth:`uuvgrukf.sim.medium.Medium.decide` with no channel
 loss). A link's own channel loss is drawn inside the run and is on disk only for the leader's packets (the time
@@ -219,7 +219,7 @@ def offsets_of(cfg, n_episodes: int, n_vehicles: int) -> np.ndarray:
     """The start offsets ``(E, P, N)`` of the first ``n_episodes`` episodes' frames as evaluate drew them: the
     stream "medium" draws every episode's offsets in one C-order array first, so its first rows do not depend on
     how many episodes the run had."""
-    from uuvgrukf.stages.evaluate import draw_medium
+    from uuvgrukf.stages.packets import draw_medium
 
     return draw_medium(cfg, n_episodes, n_vehicles)["offsets"]
 
