@@ -293,9 +293,10 @@ class Prepared:
         return st
 
     # ---------------------------------------------------------------- the link and the GRU where slots are fused
-    def decide_link(self, k: int) -> None:
-        """channel=acoustic: reception at broadcast step k from the positions at t_k (the function the numpy loop
-        calls, :meth:`uuvgrukf.sim.link.Link.decide`), into the mask and the arrival steps the kernel reads."""
+    def decide(self, k: int) -> None:
+        """channel=acoustic or a shared medium: reception at broadcast step k from the positions at t_k (the
+        function the numpy loop calls, :func:`uuvgrukf.sim.medium.decide_frame`), into the mask and the arrival
+        steps the kernel reads."""
         m = int(self.inputs.bindex[k])
         decide_frame(self.link, self.medium, m, k, self.est_k.dt, self.state.eta[..., :3], self.inputs.received,
                      self.link_out, self.packets, self.medium_out)
@@ -362,7 +363,7 @@ class Prepared:
             a = heapq.heappop(heap)
             while a < T:
                 if self.decides and self.inputs.broadcast[a]:
-                    self.decide_link(a)
+                    self.decide(a)
                     if self.hooks:
                         m = int(self.inputs.bindex[a])
                         for s in np.unique(self.inputs.arrival[:, m, :self.F]):
