@@ -27,7 +27,7 @@ The timeline (:func:`frame_timeline`): the frame's start offsets are redrawn fro
 positions at the broadcast instant come from the saved time series, and the timing causes (collision, deaf) of
 every link are recomputed by the loop's own rule (:meth:`uuvgrukf.sim.medium.Medium.decide` with no channel
 loss). A link's own channel loss is drawn inside the run and is on disk only for the leader's packets (the time
-series' ``packet_lost_cause``); the figure marks those, and the follower-to-follower channel losses are not shown.
+series' ``packet_direct_cause``); the figure marks those, and the follower-to-follower channel losses are not shown.
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ FOLLOWER_STATS = (("realised_loss_rate", "leader info lost"), ("aoi_mean_s", "me
                   ("aoi_peak_s", "mean peak AoI [s]"), ("estimate_rmse_m", "leader-estimate RMSE [m]"),
                   ("max_position_error_m", "follower max error [m]"))
 TIMELINE_COLUMNS = ("episode", "estimator", "vehicle", "t", "x", "y", "z", "broadcast", "packet_lost_cause",
-                    "packet_relayed")
+                    "packet_direct_cause", "packet_relayed")
 Z95 = 1.959963984540054
 
 
@@ -242,25 +242,11 @@ def positions(ts: pd.DataFrame, n_vehicles: int) -> tuple[np.ndarray, pd.DataFra
 
 def direct_cause(cfg, ts: pd.DataFrame) -> pd.Series:
     """Why the leader's direct packet was lost ("" where it was received directly), per follower broadcast row of
-    the saved time series ``ts`` (:data:`TIMELINE_COLUMNS`). The time series' ``packet_lost_cause`` is empty where
-    a relay brought the state; there the direct packet's timing cause is recomputed (:func:`timing_causes`, per
-    episode and estimator) and, without one, the channel lost it (the three causes are the only ones)."""
-    from uuvgrukf.sim import medium
-    from uuvgrukf.sim.params import formation_offsets
-
-    N = formation_offsets(cfg.formation).shape[0] + 1
-    offsets = offsets_of(cfg, int(ts["episode"].max()) + 1, N)
-    names = np.array(["", *medium.CAUSES[1:]])  # code -> name, "ok" as ""
-    parts = []
-    for (e, _), g in ts.groupby(["episode", "estimator"], sort=False):
-        pos, fol = positions(g, N)
-        code = timing_causes(cfg, offsets[int(e)][: pos.shape[0]], pos)[:, 0, 1:].ravel()
-        timing = np.where(np.isin(code, (medium.COLLISION, medium.DEAF)), names[code], "")
-        recorded = fol["packet_lost_cause"].astype(str).to_numpy()
-        relayed = fol["packet_relayed"].astype(bool).to_numpy()
-        parts.append(pd.Series(np.where(relayed, np.where(timing != "", timing, "channel"), recorded),
-                               index=fol.index))
-    return pd.concat(parts) if parts else pd.Series(dtype=str)
+    the saved time series ``ts`` (:data:`TIMELINE_COLUMNS`): its ``packet_direct_cause``, which the loop records
+    also where a relay brought the state."""
+    fol = ts[(ts["vehicle"] > 0) & ts["broadcast"].astype(bool)]
+    cause = fol["packet_direct_cause"].astype(str)
+    return cause.where(cause != "ok", "")
 
 
 def channel_decided(cfg, ts: pd.DataFrame, pk: pd.DataFrame) -> pd.DataFrame:
@@ -289,10 +275,11 @@ def frame_timeline(cfg, ts: pd.DataFrame, t0: float, title: str) -> tuple[Frame,
     P = pos.shape[0]
     causes = timing_causes(cfg, offsets[:P], pos)
     recorded = fol["packet_lost_cause"].astype(str).to_numpy().reshape(P, N - 1)
+    direct = fol["packet_direct_cause"].astype(str).to_numpy().reshape(P, N - 1)  # also where a relay came
     relayed = fol["packet_relayed"].astype(bool).to_numpy().reshape(P, N - 1)
     names = np.array(medium.CAUSES)
     timed = np.where(np.isin(causes[:, 0, 1:], (medium.COLLISION, medium.DEAF)), names[causes[:, 0, 1:]], "")
-    mismatches = int(((timed != "") & (recorded != timed)).sum() + ((timed == "") & np.isin(recorded, TIMING)).sum())
+    mismatches = int(((timed != "") & (direct != timed)).sum() + ((timed == "") & np.isin(direct, TIMING)).sum())
     at_follower = np.isin(causes[:, :, 1:], (medium.COLLISION, medium.DEAF)).any((1, 2))
     times = np.sort(fol["t"].unique())
     after = np.flatnonzero(times >= t0 - 1e-9)
@@ -311,7 +298,7 @@ def frame_timeline(cfg, ts: pd.DataFrame, t0: float, title: str) -> tuple[Frame,
             tx += [(j, s[j], s[j] + tau, 0) for j in range(N)]
             near += [(j, i, s[j] + d[j, i] / c, s[j] + d[j, i] / c + tau) for j in range(N) for i in range(N) if i != j]
     cause = np.where(np.isin(causes[m], (medium.COLLISION, medium.DEAF)), names[causes[m]], "").astype(object)
-    cause[0, 1:] = np.where(recorded[m] == "channel", "channel", cause[0, 1:])
+    cause[0, 1:] = np.where(direct[m] == "channel", "channel", cause[0, 1:])
     np.fill_diagonal(cause, "")
     state = tuple("relayed" if relayed[m, f] else ("lost: " + recorded[m, f] if recorded[m, f] else "direct")
                   for f in range(N - 1))
@@ -337,8 +324,9 @@ def draw_timeline(path, frames: Sequence[Frame], title: str):
     from uuvgrukf.report.figures import _figure, _save
 
     N = max(len(f.names) for f in frames)
-    fig = _figure(11, 1.0 + (0.75 * N + 0.6) * len(frames), left=0.17, right=0.98, bottom=0.08, top=0.9,
-                  hspace=0.55)
+    height = 1.0 + (0.75 * N + 0.6) * len(frames)
+    # 0.8 inch above the axes for the title and the two-row legend, so the first frame's title clears them
+    fig = _figure(11, height, left=0.17, right=0.98, bottom=0.45 / height, top=1.0 - 0.8 / height, hspace=0.55)
     axes = fig.subplots(len(frames), 1, squeeze=False)[:, 0]
     colors = [f"C{j % 10}" for j in range(N)]
     for ax, f in zip(axes, frames, strict=True):
