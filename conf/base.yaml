@@ -8,8 +8,8 @@ defaults:
   - controller: bsmc_rbf
   - channel: bernoulli
   - kalman: variant_b
-  - predictor: default
   - train: paper
+  - predictor: default  # after train: predictor=residual selects train=residual (its own defaults list)
   - generate: default
   - metrics: default
   - evaluate: default

@@ -10,6 +10,7 @@ predictor:
 train:
   epochs: 2
   batch_size: 8
+  warmup_epochs: 0
 evaluate:
   episodes: 2
 metrics:

@@ -9,3 +9,4 @@ target: next           # next (the paper's design) | residual (conf/predictor/re
 history: plain         # plain | flagged (goes with target=residual)
 horizons_s: [4.0]      # residual: direct heads at 1, 2, ... sample periods
 variance: false        # residual: a variance head (Gaussian negative log-likelihood)
+gain: calibrated      # residual: gru_kf weighs the residual by its validation slope (calibrated) or Q/(Q+R) (qr)

@@ -12,3 +12,11 @@ single_trajectory: false
 train_fraction: 0.8
 mirror: false       # also fit on the mirror image of every window (left <-> right turn); doubles training
 loss_rate_range: [0.0, 0.5]  # residual predictor: random-mask training at a loss rate drawn in this range
+optimizer: adam     # coupled L2 on the weights (MATLAB adam + L2Regularization)
+schedule: step      # step | cosine | plateau
+warmup_epochs: 0
+lr_min: 0.0         # cosine: the floor
+patience: null      # early stopping: epochs without a better validation loss (null: run every epoch)
+keep_best: false    # keep the best validation epoch's weights (false: the last epoch's)
+reshuffle: false    # a new batch order every epoch (false: one shuffle, 'once')
+input_noise: null   # [position m, angle rad, speed m/s, rate rad/s] std on the training histories' packets

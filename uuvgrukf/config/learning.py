@@ -24,6 +24,33 @@ class HistoryKind(enum.Enum):
     flagged = "flagged"
 
 
+class GainKind(enum.Enum):
+    """How ``gru_kf`` (and ``hybrid``) of the residual design weigh the GRU's predicted residual: the
+    least-squares slope of the true residual on the predicted one on validation data, clipped to [0, 1]
+    (``calibrated``), or the Kalman gain Q_j / (Q_j + R_j) (``qr``, which shrinks an already shrunk MSE output a
+    second time; kept for comparison)."""
+
+    calibrated = "calibrated"
+    qr = "qr"
+
+
+class Optimizer(enum.Enum):
+    """``adam`` with coupled L2 on the weights (the paper's MATLAB adam) or ``adamw`` (decoupled weight decay)."""
+
+    adam = "adam"
+    adamw = "adamw"
+
+
+class LRSchedule(enum.Enum):
+    """``step``: x lr_gamma every lr_step epochs (the paper's piecewise); ``cosine``: linear warm-up over
+    warmup_epochs, then a cosine decay to lr_min, per batch; ``plateau``: warm-up, then x lr_gamma when the
+    validation loss has not improved for lr_step epochs."""
+
+    step = "step"
+    cosine = "cosine"
+    plateau = "plateau"
+
+
 class Features(enum.Enum):
     """GRU features (MATH §6): the paper's z-scored [eta; eta_dot] or heading-frame increments."""
 
@@ -44,6 +71,7 @@ class PredictorConfig:
     history: HistoryKind = HistoryKind.plain  # flagged goes with target=residual
     horizons_s: list[float] = field(default_factory=lambda: [4.0])  # residual: direct heads, k * sample_period_s
     variance: bool = False  # residual: a variance head trained with the Gaussian negative log-likelihood
+    gain: GainKind = GainKind.calibrated  # residual: gru_kf's weight on the GRU's residual (GainKind)
 
     def check(self) -> None:
         require(self.hidden >= 1 and self.layers >= 1, "predictor.hidden and predictor.layers must be >= 1")
@@ -79,6 +107,16 @@ class TrainConfig:
     # time; the default dataset already draws both turn directions); increment features only
     mirror: bool = False
     loss_rate_range: list[float] = field(default_factory=lambda: [0.0, 0.5])  # residual: random-mask training
+    optimizer: Optimizer = Optimizer.adam
+    schedule: LRSchedule = LRSchedule.step
+    warmup_epochs: int = 0  # cosine / plateau: linear warm-up from lr / (warm-up batches) to lr
+    lr_min: float = 0.0  # cosine: the learning rate it decays to
+    patience: int | None = None  # stop after this many epochs without a better validation loss; null: never
+    keep_best: bool = False  # keep the weights of the best validation epoch (else the last epoch's)
+    reshuffle: bool = False  # a new seeded batch order every epoch (the paper: one shuffle, 'once')
+    # std of the noise added to the training and validation histories' packets, as channel.noise perturbs a
+    # broadcast: [position m, angle rad, speed m/s, rate rad/s]; null: exact packets
+    input_noise: list[float] | None = None
 
     def check(self) -> None:
         require(self.epochs >= 1, f"train.epochs must be >= 1, got {self.epochs}")
@@ -88,3 +126,14 @@ class TrainConfig:
         require(0 < self.train_fraction < 1, f"train.train_fraction must be in (0, 1), got {self.train_fraction}")
         require_range("train.loss_rate_range", self.loss_rate_range, lo=0.0)
         require(self.loss_rate_range[1] < 1, "train.loss_rate_range must stay below 1")
+        require(self.warmup_epochs >= 0, f"train.warmup_epochs must be >= 0, got {self.warmup_epochs}")
+        require(self.warmup_epochs < self.epochs or self.schedule is LRSchedule.step,
+                f"train.warmup_epochs ({self.warmup_epochs}) must be below train.epochs ({self.epochs})")
+        require(0 <= self.lr_min <= self.lr, f"train.lr_min must be in [0, train.lr], got {self.lr_min}")
+        require(self.patience is None or self.patience >= 1,
+                f"train.patience must be >= 1 or null (no early stopping), got {self.patience}")
+        require(self.weight_decay >= 0, f"train.weight_decay must be >= 0, got {self.weight_decay}")
+        if self.input_noise is not None:
+            require(len(self.input_noise) == 4 and all(x >= 0 for x in self.input_noise),
+                    "train.input_noise: expected 4 non-negative std values (position, angle, speed, rate), "
+                    "like channel.noise")

@@ -8,6 +8,7 @@ import math
 from dataclasses import dataclass, field
 
 from uuvgrukf.config.rules import require, require_positive, require_range
+from uuvgrukf.errors import UserError
 
 SMOOTHSTEP_PEAK = 15.0 / 8.0  # max of S' for the quintic smoothstep of a plan switch (uuvgrukf.kernels.plan)
 YOYO_OVERSHOOT = 0.15625  # the smoothed depth turns round w tau * this short of the command (2 G(1/2))
@@ -21,6 +22,33 @@ class ScenarioKind(enum.Enum):
     waypoints = "waypoints"
     yoyo = "yoyo"
     random = "random"
+    replay = "replay"  # a recorded vehicle's track (scenario.replay, uuvgrukf.sim.replay)
+
+
+class ReplayMode(enum.Enum):
+    """How the leader follows a recorded track."""
+
+    track = "track"  # it flies the resampled track as its plan, with its own controller and plant
+    kinematic = "kinematic"  # it is the resampled track: its state is the recorded motion at every step
+
+
+class ReplayAttitude(enum.Enum):
+    """Where a replayed leader's heading and pitch come from."""
+
+    path = "path"  # psi = the course of the smoothed path, theta = -atan(z_dot / U) (or 0: pitch_on_path=false)
+    recorded = "recorded"  # the log's psi (unwrapped, smoothed) and theta where given
+
+
+class AngleUnit(enum.Enum):
+    rad = "rad"
+    deg = "deg"
+
+
+class JumpPolicy(enum.Enum):
+    """What a replay does with a position jump faster than scenario.replay.max_speed_mps."""
+
+    smooth = "smooth"  # spread it over the scenario.replay.jump_window_s before it (a dead-reckoning fix)
+    refuse = "refuse"  # an error naming the row
 
 
 @dataclass(frozen=True)
@@ -101,9 +129,31 @@ class RandomConfig:
 
 
 @dataclass(frozen=True)
+class ReplayConfig:
+    """A recorded track as the leader (scenario=replay): the file, its units and the cleaning rules (README "A
+    recorded leader"; uuvgrukf.sim.track reads and cleans, uuvgrukf.sim.replay resamples)."""
+
+    path: str | None = None  # CSV or Parquet: t, x, y, z [, psi, theta] (or t, lat, lon, depth [, heading, pitch])
+    latlon: bool = False  # the file holds lat, lon [deg], depth [m]: the tangent plane at the first fix
+    angles: AngleUnit = AngleUnit.rad  # unit of psi, theta (heading, pitch); checked, never guessed
+    attitude: ReplayAttitude = ReplayAttitude.path
+    mode: ReplayMode = ReplayMode.track
+    start_s: float = 0.0  # where the run starts, from the track's first sample [s]
+    smooth_s: float = 30.0  # the smoother's cut-off period [s]: motion at this period keeps half its amplitude
+    max_gap_s: float = 30.0  # longest interval between usable samples that is bridged [s]; longer: refused
+    max_speed_mps: float = 3.0  # a sample interval faster than this is a jump [m/s]
+    jumps: JumpPolicy = JumpPolicy.smooth
+    jump_window_s: float = 300.0  # a smoothed jump is spread over this long before it [s]
+
+    def check(self) -> None:
+        require_positive(self, "scenario.replay", ("smooth_s", "max_gap_s", "max_speed_mps", "jump_window_s"))
+        require(self.start_s >= 0, f"scenario.replay.start_s must be >= 0, got {self.start_s}")
+
+
+@dataclass(frozen=True)
 class ScenarioConfig:
     kind: ScenarioKind = ScenarioKind.spiral  # the leader's plan
-    duration_s: float = 1500.0  # simulated time [s] (paper: 1500 s)
+    duration_s: float | None = 1500.0  # simulated time [s] (paper: 1500 s); null: the replayed track's length
     dt: float = 0.1  # control period T [s]; the simulation step
     radius: float = 50.0  # spiral radius R_t [m], MATH S1
     yaw_rate: float = 0.03  # planned yaw rate r [rad/s], MATH S1 (sign = turn direction)
@@ -119,10 +169,27 @@ class ScenarioConfig:
     waypoints: WaypointsConfig = field(default_factory=WaypointsConfig)
     yoyo: YoyoConfig = field(default_factory=YoyoConfig)
     random: RandomConfig = field(default_factory=RandomConfig)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
     # initial [x, y, z, theta, psi, u] of each follower (MATH §7); u is surge [m/s]
     followers_init: list[list[float]] = field(
         default_factory=lambda: [[-12.0, -9.0, 12.0, 0.0, 0.0, 1.5], [-6.0, 10.0, 8.0, 0.0, 0.0, 1.5]]
     )
+
+    def __post_init__(self) -> None:
+        """``duration_s: null`` (conf/scenario/replay.yaml) becomes the replayed track's length from
+        ``scenario.replay.start_s``, so that everything downstream reads a number."""
+        if self.duration_s is not None:
+            return
+        if self.kind is not ScenarioKind.replay:
+            raise UserError(f"scenario.duration_s: null (the recorded track's length) needs scenario=replay; set a "
+                            f"duration for scenario.kind={self.kind.value}")
+        from uuvgrukf.sim.track import load_track  # the track decides; config code imports it only here
+
+        track = load_track(self.replay)
+        require(self.replay.start_s < track.duration_s,
+                f"scenario.replay.start_s ({self.replay.start_s:g} s) is at or past the end of {track.path} "
+                f"({track.duration_s:.6g} s long)")
+        object.__setattr__(self, "duration_s", track.duration_s - self.replay.start_s)
 
     @property
     def n_steps(self) -> int:
@@ -141,8 +208,10 @@ class ScenarioConfig:
                 f"positive down), got {self.start[2]}")
         require(all(len(f) == 6 for f in self.followers_init),
                 "scenario.followers_init: expected [x, y, z, theta, psi, u] per follower")
-        for group in (self.lawnmower, self.waypoints, self.yoyo, self.random):
+        for group in (self.lawnmower, self.waypoints, self.yoyo, self.random, self.replay):
             group.check()
+        if self.kind is ScenarioKind.replay:
+            self._check_replay()
         r_min = self.speed / self.yaw_rate_max
         for key, radius in (("lawnmower.turn_radius_m", self.lawnmower.turn_radius_m),
                             ("lawnmower.turn_radius_range", self.lawnmower.turn_radius_range[0]),
@@ -154,6 +223,18 @@ class ScenarioConfig:
         require(self.random.yaw_rate_max <= self.yaw_rate_max,
                 f"scenario.random.yaw_rate_max ({self.random.yaw_rate_max}) exceeds scenario.yaw_rate_max "
                 f"({self.yaw_rate_max})")
+
+    def _check_replay(self) -> None:
+        """scenario=replay: the file is read and cleaned now (its refusals name the file, the row and the key),
+        and the run must fit inside the track."""
+        from uuvgrukf.sim.track import load_track
+
+        track = load_track(self.replay)
+        end = self.replay.start_s + self.duration_s
+        require(end <= track.duration_s + 1e-9,
+                f"scenario.duration_s ({self.duration_s:g} s from scenario.replay.start_s = {self.replay.start_s:g} s) "
+                f"runs past the end of {track.path} ({track.duration_s:.6g} s long); shorten it, or leave it null "
+                f"for the track's length")
 
     # -- the plan's smoothed switches (uuvgrukf.kernels.plan; uuvgrukf.sim.scenarios builds the plans) ------------
 

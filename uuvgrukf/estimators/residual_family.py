@@ -11,14 +11,20 @@ ends at the last received packet, the kinematic prediction's residuals rho_j at 
 c_j = R_z(psi_a) [g_j * rho_j] (anchor heading psi_a, per component ``*``) with
 
     gru:     g_j = 1                                  (the GRU's prediction replaces the kinematic one)
-    gru_kf:  g_j = Q_j / (Q_j + R_j)                  (the Kalman gain of a GRU measurement with noise R_j on a
-                                                       prior whose error is the kinematic model's own, Q_j)
-    hybrid:  g_j = rho_j^2 / (rho_j^2 + s_j^2)         (a shrinkage gate: a correction that is small against
-                                                       the GRU's own error s_j^2 -- R_j, or the variance head's
-                                                       prediction -- is shrunk towards 0, so a leader the
-                                                       kinematic model already predicts, the steady spiral,
-                                                       keeps the kf's estimate; a large predicted residual, a
-                                                       manoeuvre, passes nearly whole)
+    gru_kf:  g_j = a_j                                (predictor.gain=calibrated, the default: the validation
+                                                       least-squares slope of the true residual on the
+                                                       predicted one, clipped to [0, 1])
+             g_j = Q_j / (Q_j + R_j)                  (predictor.gain=qr: the Kalman gain of a GRU measurement
+                                                       with noise R_j on a prior whose error is the kinematic
+                                                       model's own, Q_j)
+    hybrid:  g_j = a_j (a_j rho_j)^2 / ((a_j rho_j)^2 + s_j^2)
+                                                      (a shrinkage gate on the calibrated residual a_j rho_j,
+                                                       a_j = 1 under qr: a correction that is small against its
+                                                       own error s_j^2 -- R_calibrated (R_j under qr), or the
+                                                       variance head's prediction -- is shrunk towards 0, so a
+                                                       leader the kinematic model already predicts, the steady
+                                                       spiral, keeps the kf's estimate; a large predicted
+                                                       residual, a manoeuvre, passes nearly whole)
 
 Between horizons c is interpolated linearly in tau (c = 0 before the loss is known, c_H beyond H T_b), so the
 estimate does not jump between broadcasts. With a predictor that outputs zero every mode is the kf exactly.
@@ -73,7 +79,8 @@ class ResidualFamily:
         self.H = len(predictor.horizons_s)
         self.slot = round(predictor.sample_period_s / dt)  # steps per broadcast slot
         self.gains = np.asarray(predictor.gains)  # (H, 10)
-        self.R = np.asarray(predictor.R)
+        self.scale = np.asarray(getattr(predictor, "scale", np.ones_like(self.gains)))  # hybrid's a_j
+        self.noise = np.asarray(getattr(predictor, "noise", predictor.R))  # hybrid's s_j^2 without a variance head
 
     def init(self, leader0: np.ndarray, n_followers: int) -> ResidualBelief:
         B = leader0.shape[0]
@@ -89,8 +96,9 @@ class ResidualFamily:
     def _gain(self, rho: np.ndarray, var: np.ndarray | None, rows: np.ndarray) -> np.ndarray:
         """g_j per predicted row ``(M, H, 10)`` from the rows' modes."""
         mode = self.modes[rows][:, None, None]
-        noise = self.R if var is None else var
-        gate = rho**2 / (rho**2 + noise)
+        noise = self.noise if var is None else var
+        scaled = self.scale * rho
+        gate = self.scale * scaled**2 / (scaled**2 + noise)
         return np.where(mode == "gru", 1.0, np.where(mode == "gru_kf", self.gains, gate))
 
     def _predict(self, b: ResidualBelief, need: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

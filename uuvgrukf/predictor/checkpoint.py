@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from uuvgrukf.config import Features, HistoryKind, PredictorConfig, PredictorTarget
+from uuvgrukf.config import Features, GainKind, HistoryKind, PredictorConfig, PredictorTarget
 from uuvgrukf.errors import UserError
 from uuvgrukf.io import atomic_path
 from uuvgrukf.predictor.features import Normaliser
@@ -90,24 +90,35 @@ def load_predictor(path: str | Path, predictor_cfg: PredictorConfig) -> TrainedG
                 f"predictor.{key}={want}; retrain with `uuvgrukf train` or set predictor.{key}={have}"
             )
     if saved.target is PredictorTarget.residual:
-        return _load_residual(path, ckpt, saved)
+        return _load_residual(path, ckpt, saved, predictor_cfg.gain)
     model = GRUPredictor(N_STATE, saved.hidden, saved.layers, N_STATE)
     normaliser, (r_gru, r_gru_raw) = _restore(path, ckpt, model, ("r_gru", "r_gru_raw"))
     if r_gru.shape != (10,):
         raise UserError(f"{path}: checkpoint R_gru has shape {r_gru.shape}, expected (10,)")
     model.eval()
     return TrainedGRU(inference_copy(model), normaliser, saved.features, saved.window, saved.sample_period_s, r_gru,
-                      r_gru_raw, mirror=saved.symmetric, ranges=ckpt.get("ranges"))
+                      r_gru_raw, mirror=saved.symmetric, ranges=ckpt.get("ranges"),
+                      input_noise=ckpt.get("input_noise"))
 
 
-def _load_residual(path: Path, ckpt: dict, saved: PredictorConfig) -> ResidualGRU:
+def _load_residual(path: Path, ckpt: dict, saved: PredictorConfig, gain: GainKind) -> ResidualGRU:
+    """The residual design; a checkpoint written before the calibrated gain (no ``slope``) loads under
+    ``predictor.gain=qr`` and is refused, naming the key, under the calibrated default."""
     n_h = len(saved.horizons_s)
     model = GRUPredictor(N_IN, saved.hidden, saved.layers, n_h * N_STATE * (2 if saved.variance else 1))
-    normaliser, (R, Q) = _restore(path, ckpt, model, ("R", "Q"))
-    if R.shape != (n_h, N_STATE) or Q.shape != (n_h, N_STATE):
-        raise UserError(f"{path}: checkpoint R and Q have shapes {R.shape}, {Q.shape}, expected ({n_h}, 10)")
+    has_slope = "slope" in ckpt and "R_calibrated" in ckpt
+    if gain is GainKind.calibrated and not has_slope:
+        raise UserError(f"checkpoint {path} has no calibrated gain (it was trained before predictor.gain existed); "
+                        f"set predictor.gain=qr to use its Q / (Q + R) gains, or retrain with `uuvgrukf train`")
+    names = ("R", "Q", "slope", "R_calibrated") if has_slope else ("R", "Q")
+    normaliser, arrays = _restore(path, ckpt, model, names)
+    if any(a.shape != (n_h, N_STATE) for a in arrays):
+        shapes = ", ".join(f"{k} {a.shape}" for k, a in zip(names, arrays, strict=True))
+        raise UserError(f"{path}: checkpoint gains have shapes {shapes}, expected ({n_h}, 10)")
+    R, Q, slope, R_cal = (*arrays, None, None) if not has_slope else arrays
     return ResidualGRU(inference_copy(model), normaliser, saved.window, saved.sample_period_s, saved.horizons_s,
-                       saved.symmetric, saved.variance, R, Q, ranges=ckpt.get("ranges"))
+                       saved.symmetric, saved.variance, R, Q, ranges=ckpt.get("ranges"), slope=slope,
+                       R_calibrated=R_cal, gain=gain, input_noise=ckpt.get("input_noise"))
 
 
 def _restore(path: Path, ckpt: dict, model: GRUPredictor, arrays: tuple[str, ...]):

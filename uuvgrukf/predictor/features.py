@@ -22,7 +22,7 @@ import numpy as np
 
 from uuvgrukf.config import Features
 from uuvgrukf.kernels.kinematics import rot_z, wrap_angle
-from uuvgrukf.state import N_STATE
+from uuvgrukf.state import N_STATE, expand_groups
 from uuvgrukf.timegrid import steps_per
 
 # z-score std floors per index (MATH §6): 0.01 m, 1e-3 rad, 1e-3 m/s, 1e-4 rad/s
@@ -146,6 +146,24 @@ class Normaliser:
     @classmethod
     def from_dict(cls, d: dict) -> Normaliser:
         return cls(**{k: np.asarray(d[k], dtype=float) for k in ("in_mean", "in_std", "out_mean", "out_std")})
+
+
+def packet_noise(shape: tuple[int, ...], std: list[float] | None, rng: np.random.Generator) -> np.ndarray:
+    """Positioning noise as the link adds it to a broadcast (``channel.noise``): independent normal draws with
+    the std of each state group, ``std`` = [position m, angle rad, speed m/s, rate rad/s], for states of
+    ``shape`` ``(..., 10)``; zeros (and no draws) when ``std`` is None (``train.input_noise``)."""
+    if std is None:
+        return np.zeros(shape)
+    return rng.normal(size=shape) * expand_groups(std)
+
+
+def noisy_windows(features: Features, histories: np.ndarray, nexts: np.ndarray, std: list[float] | None,
+                  rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`make_windows`' four arrays for histories whose packets carry noise (``train.input_noise``): the
+    inputs encode the noisy history, the target is the TRUE next state seen from the noisy history (what the
+    online estimator must predict from the packets it receives)."""
+    noisy = histories + packet_noise(histories.shape, std, rng)
+    return encode(features, noisy), target(features, noisy, nexts), noisy, nexts
 
 
 def make_windows(

@@ -25,7 +25,7 @@ import numpy as np
 from uuvgrukf.config import Features
 from uuvgrukf.kernels.kalman import nu_from_state, propagate_mean_kinematic
 from uuvgrukf.kernels.kinematics import rot_z, wrap_angle
-from uuvgrukf.predictor.features import encode
+from uuvgrukf.predictor.features import encode, packet_noise
 from uuvgrukf.state import ANGLES, N_STATE
 
 N_IN = N_STATE + 1  # increments and the received flag
@@ -74,17 +74,27 @@ def inputs(window: np.ndarray, flags: np.ndarray) -> np.ndarray:
     return np.concatenate([inc, flags[:, 1:, None].astype(float)], -1)
 
 
-def residual_targets(anchor: np.ndarray, futures: np.ndarray, horizons_s: list[float], dt: float) -> np.ndarray:
-    """rho_j for the anchors ``(n, 10)`` and the true future states ``(n, H, 10)``: ``(n, H, 10)``."""
+def residual_targets(anchor: np.ndarray, futures: np.ndarray, horizons_s: list[float], dt: float,
+                     frame_psi: np.ndarray | None = None) -> np.ndarray:
+    """rho_j for the anchors ``(n, 10)`` and the true future states ``(n, H, 10)``: ``(n, H, 10)``, in the
+    heading frame of ``frame_psi`` ``(n,)`` (default: the anchor's own heading)."""
     preds = np.stack([kinematic(anchor, h, dt) for h in horizons_s], 1)
-    return to_frame(futures - preds, anchor[:, None, 4])
+    psi = anchor[:, 4] if frame_psi is None else frame_psi
+    return to_frame(futures - preds, psi[:, None])
 
 
 def training_windows(
     episodes: list[np.ndarray], window: int, horizons_s: list[float], period_s: float, dt: float,
-    loss_range: list[float], rng: np.random.Generator,
+    loss_range: list[float], rng: np.random.Generator, noise: list[float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Every anchor of every episode with a random loss mask before it.
+
+    ``noise`` (``train.input_noise``): every slot's packet carries positioning noise as the link adds it
+    (:func:`uuvgrukf.predictor.features.packet_noise`, drawn after the masks), and the fills start from the noisy
+    packets. The target stays the residual of the truth against the kinematic prediction from the TRUE anchor,
+    in the noisy anchor's heading frame (the frame the online estimator rotates back with): the kf's estimate the
+    correction is added to is its own filtered anchor, not the raw packet, so what the GRU must supply is what the
+    kinematic model misses, not the packet's noise.
 
     Returns raw ``inputs (n, W, 11)``, ``targets (n, H, 10)``, the filled ``windows (n, L, 10)`` and the true
     ``futures (n, H, 10)``; an episode with M samples gives max(M - L - n_h + 1, 0) anchors (n_h the longest
@@ -109,5 +119,9 @@ def training_windows(
     flags = rng.random((len(win), L)) >= rate
     flags[:, -1] = True  # the anchor is the last received packet
     flags[:, 0] = True  # fills start from a known slot
-    filled = fill(win, flags, period_s, dt)
-    return inputs(filled, flags), residual_targets(filled[:, -1], fut, horizons_s, dt), filled, fut
+    if noise is None:
+        filled = fill(win, flags, period_s, dt)
+        return inputs(filled, flags), residual_targets(filled[:, -1], fut, horizons_s, dt), filled, fut
+    filled = fill(win + packet_noise(win.shape, noise, rng), flags, period_s, dt)
+    targets = residual_targets(win[:, -1], fut, horizons_s, dt, frame_psi=filled[:, -1, 4])
+    return inputs(filled, flags), targets, filled, fut

@@ -6,7 +6,9 @@ Gaussian negative log-likelihood 0.5 (log s^2 + (y - mu)^2 / s^2) of a mean and 
 Validation gives, per horizon h and state component: R_h, the mean squared error of the GRU's residual
 (what gru_kf uses as the GRU's measurement noise), and on the training split Q_h, the kinematic prediction's
 own mean squared error (its residual's second moment, what the kinematic prior is worth); the gain
-G_h = Q_h / (Q_h + R_h) fuses the two per component.
+G_h = Q_h / (Q_h + R_h) fuses the two per component (``predictor.gain=qr``). ``predictor.gain=calibrated`` (the
+default) weighs the residual by its validation slope instead (:func:`calibrated_gain`), which does not shrink an
+already shrunk MSE output a second time.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from uuvgrukf.config import Features
+from uuvgrukf.config import Features, GainKind
 from uuvgrukf.predictor.features import INCREMENT_STD_FLOOR, MIRROR, Normaliser
 from uuvgrukf.predictor.model import GRUPredictor
 from uuvgrukf.predictor.residual import N_IN, inputs
@@ -83,12 +85,27 @@ def predict_residuals(model: torch.nn.Module, normaliser: Normaliser, raw_inputs
     return mean, var
 
 
+def calibrated_gain(pred: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Per horizon and component, the least-squares slope (through 0) of the true residual on the predicted one,
+    sum(p t) / sum(p^2), clipped to [0, 1] ``(H, 10)``: the weight that minimises the squared error of
+    g * p as an estimate of t. An MSE-trained regressor's output is already shrunk towards 0 by what it cannot
+    predict, so its slope is near 1 where it is informative; noise gives ~0. The clip keeps the correction a
+    shrinkage (a slope above 1, an under-confident output, is not scaled up). 0 where the predictions are all 0.
+    Shapes: ``(n, H, 10), (n, H, 10) -> (H, 10)``."""
+    num, den = (pred * targets).sum(0), (pred**2).sum(0)
+    slope = np.divide(num, den, out=np.zeros_like(num), where=den > 0)
+    return np.clip(slope, 0.0, 1.0)
+
+
 @dataclass(frozen=True)
 class Calibration:
-    """R_h, Q_h and the gains per horizon ``(H, 10)``; the sigma calibration with a variance head."""
+    """Per horizon ``(H, 10)``: R_h (the GRU residual's validation MSE), Q_h (the kinematic prediction's own MSE),
+    the calibrated slope and the MSE of the residual scaled by it; the sigma calibration with a variance head."""
 
     R: np.ndarray
     Q: np.ndarray
+    slope: np.ndarray
+    R_calibrated: np.ndarray
     within_1sigma: float | None = None
     within_2sigma: float | None = None
 
@@ -100,17 +117,25 @@ class Calibration:
 def calibrate(pred: np.ndarray, var: np.ndarray | None, val_targets: np.ndarray,
               train_targets: np.ndarray) -> Calibration:
     err = val_targets - pred
-    R = np.maximum((err**2).mean(0), RESIDUAL_STD_FLOOR**2)
-    Q = np.maximum((train_targets**2).mean(0), RESIDUAL_STD_FLOOR**2)
+    floor = RESIDUAL_STD_FLOOR**2
+    R = np.maximum((err**2).mean(0), floor)
+    Q = np.maximum((train_targets**2).mean(0), floor)
+    slope = calibrated_gain(pred, val_targets)
+    R_cal = np.maximum(((val_targets - slope * pred) ** 2).mean(0), floor)
     if var is None:
-        return Calibration(R, Q)
+        return Calibration(R, Q, slope, R_cal)
     z = np.abs(err) / np.sqrt(var)
-    return Calibration(R, Q, float((z <= 1).mean()), float((z <= 2).mean()))
+    return Calibration(R, Q, slope, R_cal, float((z <= 1).mean()), float((z <= 2).mean()))
 
 
 @dataclass(frozen=True)
 class ResidualGRU:
-    """A trained residual predictor ready for the online estimators."""
+    """A trained residual predictor ready for the online estimators.
+
+    ``gain`` (``predictor.gain``) picks gru_kf's weight on the predicted residual, :attr:`gains`: the calibrated
+    slope, or Q / (Q + R). :attr:`scale` and :attr:`noise` are what hybrid's gate uses: the residual it gates
+    (scaled by the slope when calibrated) and that residual's error (R_calibrated, or R).
+    """
 
     model: GRUPredictor  # float64 inference copy
     normaliser: Normaliser
@@ -122,6 +147,10 @@ class ResidualGRU:
     R: np.ndarray  # (H, 10) the GRU residual's mean squared error per horizon (validation)
     Q: np.ndarray  # (H, 10) the kinematic prediction's own (training split)
     ranges: dict | None = None
+    slope: np.ndarray | None = None  # (H, 10) the calibrated gain (validation); None in a checkpoint without it
+    R_calibrated: np.ndarray | None = None  # (H, 10) MSE of slope * residual (validation)
+    gain: GainKind = GainKind.qr
+    input_noise: list[float] | None = None  # train.input_noise the histories were made with
     target = "residual"  # class constants, not fields: what the estimators and evaluate ask of a predictor
     features = Features.increment
 
@@ -130,8 +159,21 @@ class ResidualGRU:
         return self.window + 1
 
     @property
+    def calibrated(self) -> bool:
+        return self.gain is GainKind.calibrated
+
+    @property
     def gains(self) -> np.ndarray:
-        return self.Q / (self.Q + self.R)
+        """gru_kf's weight per horizon and component ``(H, 10)``."""
+        return self.slope if self.calibrated else self.Q / (self.Q + self.R)
+
+    @property
+    def scale(self) -> np.ndarray:
+        return self.slope if self.calibrated else np.ones_like(self.R)
+
+    @property
+    def noise(self) -> np.ndarray:
+        return self.R_calibrated if self.calibrated else self.R
 
     def predict(self, windows: np.ndarray, flags: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """Residuals (and variances, or None) ``(M, H, 10)`` in the anchor's heading frame for flagged

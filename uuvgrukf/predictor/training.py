@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import torch
 
-from uuvgrukf.config import Features, PredictorConfig, TrainConfig
+from uuvgrukf.config import Features, LRSchedule, Optimizer, PredictorConfig, TrainConfig
 from uuvgrukf.errors import UserError
 from uuvgrukf.kernels.kinematics import wrap_angle
 from uuvgrukf.predictor.features import MIRROR, Normaliser, decode, encode, history_length
@@ -29,17 +29,27 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class TrainHistory:
-    """Per-epoch record of one training run."""
+    """Per-epoch record of one training run, and the epoch whose weights were kept."""
 
-    lr: list[float] = field(default_factory=list)  # learning rate used during each epoch
-    train_loss: list[float] = field(default_factory=list)  # mean half-MSE over the epoch's batches
-    val_loss: list[float] = field(default_factory=list)  # half-MSE on the validation windows after the epoch
+    lr: list[float] = field(default_factory=list)  # learning rate at each epoch's first batch
+    train_loss: list[float] = field(default_factory=list)  # mean loss over the epoch's batches
+    val_loss: list[float] = field(default_factory=list)  # loss on the validation windows after the epoch
     batches_per_epoch: int = 0
     n_train: int = 0
     n_val: int = 0
+    best_epoch: int = 0  # 1-based epoch of the lowest validation loss
+    kept_epoch: int = 0  # 1-based epoch whose weights the model has (best_epoch with train.keep_best, else the last)
+    stopped_early: bool = False  # train.patience ended the run before train.epochs
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def record(self, cfg: TrainConfig) -> dict:
+        """The model card's account of how training went: epochs run, the best and the kept epoch, early
+        stopping, the optimiser and schedule, and the noise the histories carried (``train.input_noise``)."""
+        return {"epochs_run": len(self.val_loss), "best_epoch": self.best_epoch, "kept_epoch": self.kept_epoch,
+                "stopped_early": self.stopped_early, "best_val_loss": min(self.val_loss, default=None),
+                "optimizer": cfg.optimizer.value, "schedule": cfg.schedule.value, "input_noise": cfg.input_noise}
 
 
 def half_mse(y: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
@@ -48,7 +58,8 @@ def half_mse(y: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
 
 
 def param_groups(model: torch.nn.Module, weight_decay: float) -> list[dict]:
-    """Two Adam groups: coupled L2 on weight tensors, none on biases (MATLAB BiasL2Factor 0)."""
+    """Two groups: weight decay on weight tensors, none on biases (MATLAB BiasL2Factor 0). Under Adam the decay
+    is the paper's coupled L2; under AdamW it is decoupled."""
     decay = [p for n, p in model.named_parameters() if "weight" in n.rsplit(".", 1)[-1]]
     no_decay = [p for n, p in model.named_parameters() if "weight" not in n.rsplit(".", 1)[-1]]
     return [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
@@ -61,7 +72,8 @@ def clip_per_parameter(params: list[torch.nn.Parameter], clip: float) -> None:
 
 
 def batch_order(n: int, cfg: TrainConfig, generator: torch.Generator) -> list[torch.Tensor]:
-    """Index batches, the same every epoch: one seeded permutation ('once'), then a fixed order."""
+    """Index batches: one seeded permutation (``train.shuffle``), cut into ``train.batch_size`` pieces. The paper
+    draws it once ('once'); with ``train.reshuffle`` every epoch draws its own from the same generator."""
     order = torch.randperm(n, generator=generator) if cfg.shuffle else torch.arange(n)
     n_batches = n // cfg.batch_size if cfg.drop_last else math.ceil(n / cfg.batch_size)
     return [order[i * cfg.batch_size:(i + 1) * cfg.batch_size] for i in range(n_batches)]
@@ -77,6 +89,48 @@ def _evaluate_loss(model: torch.nn.Module, x: torch.Tensor, y: torch.Tensor, los
     return loss
 
 
+def make_optimizer(model: torch.nn.Module, cfg: TrainConfig) -> torch.optim.Optimizer:
+    groups = param_groups(model, cfg.weight_decay)
+    if cfg.optimizer is Optimizer.adamw:
+        return torch.optim.AdamW(groups, lr=cfg.lr, betas=(0.9, 0.999), eps=1e-8)
+    return torch.optim.Adam(groups, lr=cfg.lr, betas=(0.9, 0.999), eps=1e-8)
+
+
+def batch_lr(cfg: TrainConfig, step: int, n_batches: int) -> float | None:
+    """The learning rate of batch ``step`` (0-based over the run) where it is set per batch: the linear warm-up
+    (cosine and plateau), then the cosine decay to ``train.lr_min`` over the remaining epochs; None where the
+    epoch-level schedule sets it (step, and plateau after its warm-up)."""
+    if cfg.schedule is LRSchedule.step:
+        return None
+    warm = cfg.warmup_epochs * n_batches
+    if step < warm:
+        return cfg.lr * (step + 1) / warm
+    if cfg.schedule is LRSchedule.plateau:
+        return None
+    total = max(cfg.epochs * n_batches - warm, 1)
+    progress = min((step - warm) / total, 1.0)
+    return cfg.lr_min + 0.5 * (cfg.lr - cfg.lr_min) * (1.0 + math.cos(math.pi * progress))
+
+
+class EarlyStopping:
+    """The best validation loss so far, its epoch and weights; ``stop`` after ``patience`` epochs without a
+    better one (never with patience None)."""
+
+    def __init__(self, patience: int | None, keep: bool) -> None:
+        self.patience, self.keep = patience, keep
+        self.best, self.best_epoch, self.state, self.bad = math.inf, 0, None, 0
+
+    def update(self, epoch: int, val_loss: float, model: torch.nn.Module) -> bool:
+        """Record epoch ``epoch`` (0-based); True when training should stop."""
+        if val_loss < self.best:
+            self.best, self.best_epoch, self.bad = val_loss, epoch + 1, 0
+            if self.keep:
+                self.state = copy.deepcopy(model.state_dict())
+        else:
+            self.bad += 1
+        return self.patience is not None and self.bad >= self.patience
+
+
 def train_model(
     model: torch.nn.Module,
     x: torch.Tensor,
@@ -88,9 +142,12 @@ def train_model(
     progress: bool | None = None,
     loss_fn=None,
 ) -> TrainHistory:
-    """Train on normalised float32 tensors ``x (n, W, 10)``, ``y (n, 10)``; validate on ``x_val, y_val``.
+    """Train on normalised float32 tensors ``x (n, W, 10)``, ``y (n, 10)``; validate on ``x_val, y_val`` after
+    every epoch.
 
-    ``loss_fn(output, target)``: the paper's half-MSE by default.
+    ``loss_fn(output, target)``: the paper's half-MSE by default. The schedule is ``train.schedule``; with
+    ``train.patience`` training stops after that many epochs without a better validation loss, and with
+    ``train.keep_best`` the model ends with the best validation epoch's weights.
 
     ``progress``: a rich bar (True), log lines per epoch (False), or decide by whether stdout is a terminal.
     """
@@ -103,30 +160,59 @@ def train_model(
             f"(the last partial batch is dropped); use more or longer episodes, a smaller predictor.window "
             f"or a smaller train.batch_size"
         )
+    if (cfg.patience is not None or cfg.keep_best) and len(x_val) == 0:
+        raise UserError("train.patience and train.keep_best need validation windows, and there are none")
     batches = batch_order(n, cfg, generator)
     params = list(model.parameters())
-    opt = torch.optim.Adam(param_groups(model, cfg.weight_decay), lr=cfg.lr, betas=(0.9, 0.999), eps=1e-8)
-    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=cfg.lr_step, gamma=cfg.lr_gamma)
+    opt = make_optimizer(model, cfg)
+    if cfg.schedule is LRSchedule.step:
+        sched = torch.optim.lr_scheduler.StepLR(opt, step_size=cfg.lr_step, gamma=cfg.lr_gamma)
+    elif cfg.schedule is LRSchedule.plateau:
+        sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=cfg.lr_gamma, patience=cfg.lr_step)
     hist = TrainHistory(batches_per_epoch=len(batches), n_train=n, n_val=len(x_val))
+    stopper = EarlyStopping(cfg.patience, cfg.keep_best)
     bar = _Progress(cfg.epochs, len(batches), sys.stdout.isatty() if progress is None else progress)
     model.train()
+    step = 0
     with bar:
         for epoch in range(cfg.epochs):
-            lr = opt.param_groups[0]["lr"]
+            if cfg.reshuffle and epoch > 0:
+                batches = batch_order(n, cfg, generator)
+            lr = None
             total = 0.0
             for b, idx in enumerate(batches):
+                set_lr = batch_lr(cfg, step, len(batches))
+                if set_lr is not None:
+                    for group in opt.param_groups:
+                        group["lr"] = set_lr
+                lr = opt.param_groups[0]["lr"] if lr is None else lr
                 loss = loss_fn(model(x[idx]), y[idx])
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 clip_per_parameter(params, cfg.clip)
                 opt.step()
                 total += loss.item()
+                step += 1
                 bar.batch(epoch, b, loss.item())
-            sched.step()  # piecewise schedule: once per epoch
             hist.lr.append(float(lr))
             hist.train_loss.append(total / len(batches))
             hist.val_loss.append(_evaluate_loss(model, x_val, y_val, loss_fn))
+            if cfg.schedule is LRSchedule.step:
+                sched.step()  # piecewise schedule: once per epoch
+            elif cfg.schedule is LRSchedule.plateau and epoch + 1 >= cfg.warmup_epochs:
+                sched.step(hist.val_loss[-1])
+            stop = stopper.update(epoch, hist.val_loss[-1], model)
             bar.epoch(epoch, hist)
+            if stop and epoch + 1 < cfg.epochs:
+                hist.stopped_early = True
+                log.info("early stopping after epoch %d: no better validation loss for %d epochs (best: epoch %d)",
+                         epoch + 1, cfg.patience, stopper.best_epoch)
+                break
+    hist.best_epoch = stopper.best_epoch
+    hist.kept_epoch = len(hist.val_loss)
+    if cfg.keep_best and stopper.state is not None:
+        model.load_state_dict(stopper.state)
+        hist.kept_epoch = stopper.best_epoch
     model.eval()
     return hist
 
@@ -145,11 +231,13 @@ class _Progress:
             self._bar = Progress(
                 TextColumn("[bold]train[/] epoch {task.fields[epoch]}/{task.fields[epochs]}"),
                 BarColumn(), MofNCompleteColumn(), TextColumn("loss {task.fields[loss]:.4g}"),
+                TextColumn("val {task.fields[val]:.4g} (best: epoch {task.fields[best]})"),
                 TimeRemainingColumn(), transient=False,
             )
             self._bar.__enter__()
             self._task = self._bar.add_task(
-                "train", total=self.epochs * self.batches, epoch=1, epochs=self.epochs, loss=float("nan")
+                "train", total=self.epochs * self.batches, epoch=1, epochs=self.epochs, loss=float("nan"),
+                val=float("nan"), best="-",
             )
         return self
 
@@ -162,10 +250,14 @@ class _Progress:
             self._bar.update(self._task, advance=1, epoch=epoch + 1, loss=loss)
 
     def epoch(self, epoch: int, hist: TrainHistory) -> None:
-        if self._bar is None:
+        val = [v if math.isfinite(v) else math.inf for v in hist.val_loss]
+        best = 1 + val.index(min(val))
+        if self._bar is not None:
+            self._bar.update(self._task, val=hist.val_loss[-1], best=best)
+        else:
             log.info(
-                "epoch %d/%d: lr %.3g, train loss %.5g, val loss %.5g (%d batches)",
-                epoch + 1, self.epochs, hist.lr[-1], hist.train_loss[-1], hist.val_loss[-1], self.batches,
+                "epoch %d/%d: lr %.3g, train loss %.5g, val loss %.5g (best: epoch %d; %d batches)",
+                epoch + 1, self.epochs, hist.lr[-1], hist.train_loss[-1], hist.val_loss[-1], best, self.batches,
             )
 
 
@@ -266,6 +358,7 @@ class TrainedGRU:
     r_gru_raw: np.ndarray  # per-feature validation MSE (10,)
     mirror: bool = False
     ranges: dict | None = None
+    input_noise: list[float] | None = None  # train.input_noise the histories were made with (None: exact)
 
     @property
     def history_length(self) -> int:

@@ -34,6 +34,7 @@ from uuvgrukf.estimators.registry import build_estimator
 from uuvgrukf.kernels import channel
 from uuvgrukf.predictor.card import card_path
 from uuvgrukf.predictor.coverage import out_of_distribution
+from uuvgrukf.predictor.noise import noise_coverage
 from uuvgrukf.progress import progress
 from uuvgrukf.runtime import RunInfo, available_memory_bytes, peak_rss_mb
 from uuvgrukf.schema import OUTPUTS, RUN_KIND, RUN_SCHEMA_VERSION, TAU_COLUMNS, TIMESERIES_COLUMNS
@@ -142,7 +143,8 @@ def load_predictor_for(cfg: Config):
     if getattr(predictor, "target", "next") == "residual":
         # R_j never below the packet noise the history was made of (the kinematic Q_j stays as calibrated)
         noise = 0.0 if cfg.channel.noise is None else expand_groups(cfg.channel.noise) ** 2
-        return replace(predictor, R=np.maximum(predictor.R, noise))
+        R_cal = None if predictor.R_calibrated is None else np.maximum(predictor.R_calibrated, noise)
+        return replace(predictor, R=np.maximum(predictor.R, noise), R_calibrated=R_cal)
     # R_gru = the validation residuals floored with THIS run's floor (MATH §7), so the floor can be changed or
     # swept without retraining
     return replace(predictor, r_gru=np.maximum(predictor.r_gru_raw, r_gru_floor(cfg)))
@@ -154,7 +156,9 @@ def gru_calibration(cfg: Config, predictor) -> dict:
     if predictor is None:
         return {"r_gru": None, "r_gru_floor": None}
     if getattr(predictor, "target", "next") == "residual":
+        gain = getattr(predictor, "gain", None)
         return {"r_gru": None, "r_gru_floor": None, "predictor_design": "residual",
+                "gain_kind": None if gain is None else gain.value,
                 "horizons_s": list(predictor.horizons_s), "R_per_horizon": np.asarray(predictor.R).tolist(),
                 "Q_per_horizon": np.asarray(predictor.Q).tolist(), "gains": np.asarray(predictor.gains).tolist()}
     return {"r_gru": [float(v) for v in predictor.r_gru], "r_gru_floor": [float(v) for v in r_gru_floor(cfg)],
@@ -177,6 +181,7 @@ def training_coverage(cfg: Config, predictor) -> list[str]:
     if predictor is None or not hasattr(predictor, "ranges"):  # no GRU, or a test double without a card
         return []
     lines = out_of_distribution(predictor.ranges, cfg, predictor.features, plan_ranges(cfg))
+    lines += noise_coverage(cfg.channel.noise, getattr(predictor, "input_noise", None))
     for line in lines:
         log.warning("warning: out of distribution: %s", line)
     return lines

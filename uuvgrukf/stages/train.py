@@ -15,10 +15,11 @@ from uuvgrukf.io import ensure_writable, write_json_atomic
 from uuvgrukf.predictor.card import card_path
 from uuvgrukf.predictor.checkpoint import save_checkpoint
 from uuvgrukf.predictor.coverage import training_ranges
-from uuvgrukf.predictor.features import history_length, make_windows, resample
+from uuvgrukf.predictor.features import history_length, make_windows, noisy_windows, resample
 from uuvgrukf.predictor.training import fit, validation_report
 from uuvgrukf.stages.train_residual import run_train_residual
 from uuvgrukf.state import expand_groups
+from uuvgrukf.streams import Streams
 
 log = logging.getLogger(__name__)
 
@@ -108,6 +109,9 @@ def run_train(cfg: Config) -> dict:
     if p.target is PredictorTarget.residual:
         return run_train_residual(cfg, ds, start)
     train, val, split = _split(ds, cfg)
+    if tr.input_noise is not None:  # the packets of every history carry the link's noise (train and val alike)
+        rng = Streams(cfg.seed).rng("train-noise")
+        train, val = (noisy_windows(p.features, w[2], w[3], tr.input_noise, rng) for w in (train, val))
     log.info("training on %d windows, validating on %d (%s)", len(train[0]), len(val[0]), split)
     model, normaliser, history = fit(p, tr, train[:2], val[:2], cfg.seed)
     report = validation_report(model, normaliser, p.features, val[2], val[3], p.sample_period_s, p.symmetric)
@@ -127,6 +131,7 @@ def run_train(cfg: Config) -> dict:
         "dataset": dataset,
         "history": history.to_dict(),
         "ranges": ranges,
+        "input_noise": tr.input_noise,
         "version": __version__,
         "seed": cfg.seed,
     }
@@ -141,6 +146,7 @@ def run_train(cfg: Config) -> dict:
         "lr_per_epoch": history.lr,
         "train_loss_per_epoch": history.train_loss,
         "val_loss_per_epoch": history.val_loss,
+        **history.record(tr),
         "batches_per_epoch": history.batches_per_epoch,
         "n_train_windows": len(train[0]),
         "n_fitted_windows": history.n_train,  # with train.mirror: the training windows and their mirror images

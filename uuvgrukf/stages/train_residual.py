@@ -54,8 +54,8 @@ def run_train_residual(cfg: Config, ds: LeaderDataset, start: float) -> dict:
 
     def windows(ids: list[int]) -> tuple[np.ndarray, ...]:
         series = _series(ds, ids, p.sample_period_s)
-        parts = [training_windows([x], p.window, p.horizons_s, p.sample_period_s, s.dt, tr.loss_rate_range, rng)
-                 for x in series]
+        parts = [training_windows([x], p.window, p.horizons_s, p.sample_period_s, s.dt, tr.loss_rate_range, rng,
+                                  tr.input_noise) for x in series]
         fams = np.concatenate([np.full(len(w[0]), ds.family(e), dtype=object) for e, w in zip(ids, parts,
                                                                                             strict=True)])
         return (*(np.concatenate([w[i] for w in parts]) for i in range(4)), fams)
@@ -75,16 +75,19 @@ def run_train_residual(cfg: Config, ds: LeaderDataset, start: float) -> dict:
     dataset = {"path": str(cfg.paths.dataset), "content_hash": ds.content_hash, "schema_version": SCHEMA_VERSION}
     save_checkpoint(cfg.paths.model, {
         "state_dict": model.state_dict(), "predictor": config.to_dict(p), "normaliser": normaliser.to_dict(),
-        "R": cal.R.tolist(), "Q": cal.Q.tolist(), "ranges": ranges, "dataset": dataset,
+        "R": cal.R.tolist(), "Q": cal.Q.tolist(), "slope": cal.slope.tolist(),
+        "R_calibrated": cal.R_calibrated.tolist(), "input_noise": tr.input_noise, "ranges": ranges, "dataset": dataset,
         "history": history.to_dict(), "version": __version__, "seed": cfg.seed,
     })
     card = {
         "checkpoint": str(cfg.paths.model), "version": __version__, "seed": cfg.seed, "design": "residual",
         "predictor": config.to_dict(p), "train": config.to_dict(tr), "horizons_s": p.horizons_s,
         "lr_per_epoch": history.lr, "train_loss_per_epoch": history.train_loss,
-        "val_loss_per_epoch": history.val_loss, "n_train_windows": len(train[0]), "n_val_windows": len(val[0]),
+        "val_loss_per_epoch": history.val_loss, **history.record(tr), "n_train_windows": len(train[0]),
+        "n_val_windows": len(val[0]),
         "split": f"by episode: {len(train_ids)} train, {len(val_ids)} val", "training_ranges": ranges,
         "R_per_horizon": cal.R.tolist(), "Q_per_horizon": cal.Q.tolist(), "gains": cal.gains.tolist(),
+        "gains_calibrated": cal.slope.tolist(), "R_calibrated_per_horizon": cal.R_calibrated.tolist(),
         "sigma_calibration": None if var is None else {"within_1sigma": cal.within_1sigma,
                                                        "within_2sigma": cal.within_2sigma},
         "validation_position_rmse_m": {"all": _errors(val[1], pred, val[2], val[3]), "per_family": per_family},
