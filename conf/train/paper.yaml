@@ -20,3 +20,4 @@ patience: null      # early stopping: epochs without a better validation loss (n
 keep_best: false    # keep the best validation epoch's weights (false: the last epoch's)
 reshuffle: false    # a new batch order every epoch (false: one shuffle, 'once')
 input_noise: null   # [position m, angle rad, speed m/s, rate rad/s] std on the training histories' packets
+episodes: null      # fit on the first N train episodes only (learning curves); null: all of them

@@ -117,6 +117,9 @@ class TrainConfig:
     # std of the noise added to the training and validation histories' packets, as channel.noise perturbs a
     # broadcast: [position m, angle rad, speed m/s, rate rad/s]; null: exact packets
     input_noise: list[float] | None = None
+    # fit on the first N train episodes only (id order, which interleaves the families; a learning curve on one
+    # dataset keeps its validation episodes); null: every train episode
+    episodes: int | None = None
 
     def check(self) -> None:
         require(self.epochs >= 1, f"train.epochs must be >= 1, got {self.epochs}")
@@ -132,6 +135,8 @@ class TrainConfig:
         require(0 <= self.lr_min <= self.lr, f"train.lr_min must be in [0, train.lr], got {self.lr_min}")
         require(self.patience is None or self.patience >= 1,
                 f"train.patience must be >= 1 or null (no early stopping), got {self.patience}")
+        require(self.episodes is None or self.episodes >= 1,
+                f"train.episodes must be >= 1 or null (every train episode), got {self.episodes}")
         require(self.weight_decay >= 0, f"train.weight_decay must be >= 0, got {self.weight_decay}")
         if self.input_noise is not None:
             require(len(self.input_noise) == 4 and all(x >= 0 for x in self.input_noise),

@@ -17,7 +17,7 @@ from uuvgrukf.predictor.checkpoint import save_checkpoint
 from uuvgrukf.predictor.coverage import training_ranges
 from uuvgrukf.predictor.features import history_length, make_windows, noisy_windows, resample
 from uuvgrukf.predictor.training import fit, validation_report
-from uuvgrukf.stages.train_residual import run_train_residual
+from uuvgrukf.stages.train_residual import run_train_residual, train_episodes
 from uuvgrukf.state import expand_groups
 from uuvgrukf.streams import Streams
 
@@ -52,7 +52,7 @@ def _split(ds: LeaderDataset, cfg: Config) -> tuple[tuple[np.ndarray, ...], tupl
             raise UserError(f"train.single_trajectory needs episode 0 in {ds.path}, which has none")
         ids = [0]
     else:
-        ids = ds.episode_ids("train") + ds.episode_ids("val")
+        ids = train_episodes(ds, tr) + ds.episode_ids("val")
     series = dict(zip(ids, _resampled(ds, ids, p.sample_period_s), strict=True))
     longest = max((len(s) for s in series.values()), default=0)
     need = history_length(p.features, p.window) + 1
@@ -68,7 +68,7 @@ def _split(ds: LeaderDataset, cfg: Config) -> tuple[tuple[np.ndarray, ...], tupl
         if n_train == len(w[0]):
             raise UserError(f"train.train_fraction={tr.train_fraction} leaves no validation windows")
         return tuple(a[:n_train] for a in w), tuple(a[n_train:] for a in w), "episode 0, split by window"
-    train_ids, val_ids = ds.episode_ids("train"), ds.episode_ids("val")
+    train_ids, val_ids = train_episodes(ds, tr), ds.episode_ids("val")
     if not train_ids:
         raise UserError(f"{ds.path} has no train episodes (check generate.splits)")
     if not val_ids:
@@ -115,7 +115,7 @@ def run_train(cfg: Config) -> dict:
     log.info("training on %d windows, validating on %d (%s)", len(train[0]), len(val[0]), split)
     model, normaliser, history = fit(p, tr, train[:2], val[:2], cfg.seed)
     report = validation_report(model, normaliser, p.features, val[2], val[3], p.sample_period_s, p.symmetric)
-    ranges = _ranges(ds, [0] if tr.single_trajectory else ds.episode_ids("train") + ds.episode_ids("val"))
+    ranges = _ranges(ds, [0] if tr.single_trajectory else train_episodes(ds, tr) + ds.episode_ids("val"))
     r_gru = np.maximum(report.r_gru_raw, expand_groups(cfg.kalman.r_gru_floor))
 
     dataset = {

@@ -29,6 +29,16 @@ from uuvgrukf.streams import Streams
 log = logging.getLogger(__name__)
 
 
+def train_episodes(ds: LeaderDataset, tr) -> list[int]:
+    """The train split's episodes, the first ``train.episodes`` of them when set (refused beyond the split)."""
+    ids = ds.episode_ids("train")
+    if tr.episodes is None:
+        return ids
+    if tr.episodes > len(ids):
+        raise UserError(f"train.episodes={tr.episodes} exceeds the {len(ids)} train episodes of {ds.path}")
+    return ids[:tr.episodes]
+
+
 def _series(ds: LeaderDataset, ids: list[int], period_s: float) -> list[np.ndarray]:
     try:
         return [resample(*ds.states(e), period_s) for e in ids]
@@ -36,18 +46,21 @@ def _series(ds: LeaderDataset, ids: list[int], period_s: float) -> list[np.ndarr
         raise UserError(f"predictor.sample_period_s={period_s}: {ds.path}: {exc}") from None
 
 
-def _errors(targets: np.ndarray, pred: np.ndarray, windows: np.ndarray, futures: np.ndarray) -> dict:
-    """RMSE of the 3-D position per horizon: GRU (kinematic + residual), kinematic alone, hold the anchor."""
+def _errors(targets: np.ndarray, pred: np.ndarray, windows: np.ndarray, futures: np.ndarray,
+            slope: np.ndarray) -> dict:
+    """RMSE of the 3-D position per horizon: GRU (kinematic + residual: what ``gru`` adds), GRU with the
+    calibrated gain (kinematic + slope x residual: what ``gru_kf`` adds), kinematic alone, hold the anchor."""
     def rmse(d: np.ndarray) -> list[float]:
         return [float(v) for v in np.sqrt((np.linalg.norm(d[..., :3], axis=-1) ** 2).mean(0))]
 
     hold = futures - windows[:, -1:, :]
-    return {"gru": rmse(targets - pred), "kinematic": rmse(targets), "hold": rmse(hold)}
+    return {"gru": rmse(targets - pred), "gru_calibrated": rmse(targets - slope * pred), "kinematic": rmse(targets),
+            "hold": rmse(hold)}
 
 
 def run_train_residual(cfg: Config, ds: LeaderDataset, start: float) -> dict:
     p, tr, s = cfg.predictor, cfg.train, cfg.scenario
-    train_ids, val_ids = ds.episode_ids("train"), ds.episode_ids("val")
+    train_ids, val_ids = train_episodes(ds, tr), ds.episode_ids("val")
     if not train_ids or not val_ids:
         raise UserError(f"{ds.path} needs train and val episodes for predictor.target=residual (generate.splits)")
     rng = Streams(cfg.seed).rng("train-masks")
@@ -70,7 +83,7 @@ def run_train_residual(cfg: Config, ds: LeaderDataset, start: float) -> dict:
     pred, var = predict_residuals(model, normaliser, val[0], n_h, p.variance, p.symmetric)
     cal = calibrate(pred, var, val[1], train[1])
     per_family = {str(f): _errors(val[1][val[4] == f], pred[val[4] == f], val[2][val[4] == f],
-                                  val[3][val[4] == f]) for f in dict.fromkeys(val[4])}
+                                  val[3][val[4] == f], cal.slope) for f in dict.fromkeys(val[4])}
     ranges = training_ranges(np.concatenate([ds.states(e)[1] for e in train_ids + val_ids]))
     dataset = {"path": str(cfg.paths.dataset), "content_hash": ds.content_hash, "schema_version": SCHEMA_VERSION}
     save_checkpoint(cfg.paths.model, {
@@ -90,7 +103,8 @@ def run_train_residual(cfg: Config, ds: LeaderDataset, start: float) -> dict:
         "gains_calibrated": cal.slope.tolist(), "R_calibrated_per_horizon": cal.R_calibrated.tolist(),
         "sigma_calibration": None if var is None else {"within_1sigma": cal.within_1sigma,
                                                        "within_2sigma": cal.within_2sigma},
-        "validation_position_rmse_m": {"all": _errors(val[1], pred, val[2], val[3]), "per_family": per_family},
+        "validation_position_rmse_m": {"all": _errors(val[1], pred, val[2], val[3], cal.slope),
+                                       "per_family": per_family},
         "dataset": dataset, "wall_time_s": time.perf_counter() - start,
     }
     write_json_atomic(card_path(cfg.paths.model), card)
