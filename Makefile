@@ -60,20 +60,36 @@ paper: $(STAMP) ## the experiment=paper preset end to end (one trajectory, absol
 
 EST_DIR    := data/estimators
 EST_PATHS  := paths.dataset=$(EST_DIR)/leader.parquet paths.model=$(EST_DIR)/gru.pt
-# 20 drawn plans x 600 s per job by default (about 3 minutes here); the issue's full size is
-# make estimators EST_EPISODES=40 EST_DURATION=1500 (an hour before the compiled loop; not re-measured since)
+EST_NOISE  := $(EST_DIR)/noise
+# 20 drawn plans x 600 s per job by default; the training set: EST_GENERATE mixed-family episodes of 600 s (70 %
+# train), chosen from `make learning-curve` (README "How much data the residual predictor needs")
 EST_EPISODES ?= 20
 EST_DURATION ?= 600
-estimators: $(STAMP) ## the manoeuvre comparison: residual GRU on mixed families; kf, imm, gru_kf, hybrid on every kind x loss model
-	$(BIN)/uuvgrukf generate "generate.families=[paper,lawnmower,waypoints,yoyo,random]" $(EST_PATHS) hydra.run.dir=$(EST_DIR)/logs/generate
+EST_GENERATE ?= 370
+EST_EVAL   := evaluate.leader=drawn evaluate.episodes=$(EST_EPISODES) scenario.duration_s=$(EST_DURATION) \
+	evaluate.chunk_episodes=20 hydra/launcher=joblib evaluate.progress=false
+estimators: $(STAMP) ## the manoeuvre comparison: residual GRU on mixed families; kf, imm, gru_kf, hybrid on every kind x link; noise
+	$(BIN)/uuvgrukf generate "generate.families=[paper,lawnmower,waypoints,yoyo,random]" generate.episodes=$(EST_GENERATE) \
+		scenario.duration_s=$(EST_DURATION) $(EST_PATHS) hydra.run.dir=$(EST_DIR)/logs/generate
 	$(BIN)/uuvgrukf train predictor=residual $(EST_PATHS) hydra.run.dir=$(EST_DIR)/logs/train
-	rm -rf $(EST_DIR)/sweep
+	rm -rf $(EST_DIR)/sweep $(EST_DIR)/delayed $(EST_NOISE)/sweep
 	$(BIN)/uuvgrukf evaluate -m predictor=residual $(EST_PATHS) scenario=paper,lawnmower,waypoints,yoyo,random \
-		channel=bernoulli,gilbert_elliott channel.loss_rate=0.1,0.3 channel.mean_burst=4 evaluate.leader=drawn \
-		evaluate.episodes=$(EST_EPISODES) scenario.duration_s=$(EST_DURATION) evaluate.chunk_episodes=20 "evaluate.estimators=[hold,kf,imm,gru,gru_kf,hybrid]" \
-		hydra/launcher=joblib hydra.sweep.dir=$(EST_DIR)/sweep evaluate.progress=false
+		channel=bernoulli,gilbert_elliott channel.loss_rate=0.1,0.3 channel.mean_burst=4 $(EST_EVAL) \
+		"evaluate.estimators=[hold,kf,imm,gru,gru_kf,hybrid]" hydra.sweep.dir=$(EST_DIR)/sweep
+	$(BIN)/uuvgrukf evaluate -m predictor=residual $(EST_PATHS) scenario=lawnmower,waypoints,yoyo,random \
+		channel=bernoulli channel.loss_rate=0.3 channel.delay_s=2.0 $(EST_EVAL) \
+		"evaluate.estimators=[kf,imm,gru,gru_kf,hybrid]" hydra.sweep.dir=$(EST_DIR)/delayed
+	$(BIN)/uuvgrukf generate paths.dataset=$(EST_NOISE)/leader.parquet hydra.run.dir=$(EST_NOISE)/logs/generate
+	$(BIN)/uuvgrukf train paths.dataset=$(EST_NOISE)/leader.parquet paths.model=$(EST_NOISE)/exact.pt \
+		hydra.run.dir=$(EST_NOISE)/logs/train_exact
+	$(BIN)/uuvgrukf train paths.dataset=$(EST_NOISE)/leader.parquet paths.model=$(EST_NOISE)/noisy.pt \
+		"train.input_noise=[1.0,0.0,0.0,0.0]" hydra.run.dir=$(EST_NOISE)/logs/train_noisy
+	$(BIN)/uuvgrukf evaluate -m paths.model=$(EST_NOISE)/exact.pt,$(EST_NOISE)/noisy.pt "channel.noise=[1.0,0.0,0.0,0.0]" \
+		evaluate.episodes=$(EST_EPISODES) hydra/launcher=joblib evaluate.progress=false "evaluate.estimators=[kf,gru,gru_kf]" \
+		hydra.sweep.dir=$(EST_NOISE)/sweep
+	$(BIN)/python benchmarks/estimators_table.py $(EST_DIR)/sweep $(EST_DIR)/delayed $(EST_NOISE)/sweep --out $(EST_DIR)/estimators.md
 	$(BIN)/uuvgrukf report $(EST_DIR)/sweep
-	@echo "report: $(EST_DIR)/sweep/report/report.md"
+	@echo "table: $(EST_DIR)/estimators.md; report: $(EST_DIR)/sweep/report/report.md"
 
 # issue 20: one residual GRU per training-set size on one mixed dataset of 600-s episodes (same validation episodes)
 LC_DIR   := data/learning_curve
