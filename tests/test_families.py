@@ -20,7 +20,7 @@ from uuvgrukf.stages.evaluate import run_evaluate, simulate
 from uuvgrukf.stages.generate import assign_splits, draw_episodes, run_generate
 from uuvgrukf.streams import Streams
 
-KINDS = [k.value for k in ScenarioKind]
+KINDS = [k.value for k in ScenarioKind if k is not ScenarioKind.replay]  # replay needs a file: test_replay.py
 
 
 def drawn_config(kind: str, duration_s: float = 20.0, episodes: int = 3, seed: int = 0, **evaluate):

@@ -28,7 +28,7 @@ from uuvgrukf.sim.scenarios import (
 from uuvgrukf.stages.evaluate import simulate
 from uuvgrukf.stages.generate import draw_episodes
 
-KINDS = [k.value for k in ScenarioKind]
+KINDS = [k.value for k in ScenarioKind if k is not ScenarioKind.replay]  # replay needs a file: test_replay.py
 DT = 0.1
 SMOOTHSTEP_DDS = 10.0 / math.sqrt(3.0)  # max |S''| of the quintic smoothstep
 SMOOTHSTEP_DDDS = 60.0  # max |S'''|

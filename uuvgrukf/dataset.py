@@ -52,6 +52,12 @@ class LeaderDataset:
             ep = ep[ep["split"] == split]
         return [int(e) for e in ep["episode"]]
 
+    @property
+    def tracks(self) -> list[dict]:
+        """The recorded tracks the ``replay`` episodes were cut from (path, sha256, samples, duration_s, events;
+        empty for a synthetic dataset)."""
+        return list(self.meta.get("tracks") or [])
+
     def family(self, episode: int) -> str:
         """The leader family of an episode (``paper`` for the spirals)."""
         row = self.episodes.loc[self.episodes["episode"] == episode, "family"]
@@ -76,9 +82,11 @@ def _plain(v: object) -> object:
     return v.item() if isinstance(v, np.generic) else v
 
 
-def write_dataset(path: str | Path, frame: pd.DataFrame, episodes: pd.DataFrame, config_yaml: str) -> Path:
+def write_dataset(path: str | Path, frame: pd.DataFrame, episodes: pd.DataFrame, config_yaml: str,
+                  tracks: list[dict] | None = None) -> Path:
     """Write atomically with the schema and metadata of DESIGN §7 (a frame without ``family`` is all
-    ``paper``)."""
+    ``paper``). ``tracks``: the recorded tracks the ``replay`` episodes were cut from (each file's path, SHA-256,
+    samples and cleaning, :meth:`uuvgrukf.sim.track.Track.record`), kept under the metadata key ``"tracks"``."""
     path = Path(path)
     if "family" not in frame:
         frame = frame.assign(family="paper")
@@ -93,6 +101,7 @@ def write_dataset(path: str | Path, frame: pd.DataFrame, episodes: pd.DataFrame,
             "units": UNITS,
             "config": config_yaml,
             "episodes": [{k: _plain(v) for k, v in row.items()} for row in episodes.to_dict(orient="records")],
+            **({"tracks": tracks} if tracks else {}),
         }
     )
     table = table.replace_schema_metadata({**(table.schema.metadata or {}), **meta})

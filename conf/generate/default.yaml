@@ -9,4 +9,5 @@ start_xy: [-100.0, 100.0]      # [m]
 start_depth: [5.0, 30.0]       # z_0 [m]
 current_speed: [0.0, 0.5]      # V_c [m/s] (direction uniform)
 plant_phase: [0.0, 6.283185307179586]
-families: [paper]              # leader families mixed in the dataset: paper, lawnmower, waypoints, yoyo, random
+families: [paper]              # leader families mixed in the dataset: paper, lawnmower, waypoints, yoyo, random, replay
+tracks: null                   # recorded tracks, a glob of CSV/Parquet files: the family replay cuts windows from them

@@ -1,7 +1,7 @@
 # The paper's spiral dive (MATH S1, §7), and the nominal values and ranges of every other kind of leader plan
 # (conf/scenario/<kind>.yaml select a kind). Units: m, rad, s.
-kind: spiral         # spiral | lawnmower | waypoints | yoyo | random
-duration_s: 1500.0   # simulated time (FROM-SOURCE)
+kind: spiral         # spiral | lawnmower | waypoints | yoyo | random | replay
+duration_s: 1500.0   # simulated time (FROM-SOURCE); null (scenario=replay): the track's length
 dt: 0.1              # control period T = the simulation step
 radius: 50.0         # spiral radius R_t
 yaw_rate: 0.03       # planned yaw rate r [rad/s] (U = R_t r = 1.5 m/s)
@@ -40,3 +40,15 @@ random:              # unplanned manoeuvres: piecewise-constant yaw and dive rat
   yaw_rate_max: 0.05
   dive_rate_max: 0.1
   depth_range: [5.0, 100.0]
+replay:              # a recorded track as the leader (scenario=replay; README "A recorded leader")
+  path: null         # CSV or Parquet: t, x, y, z [, psi, theta] (latlon: t, lat, lon, depth [, heading, pitch])
+  latlon: false      # lat, lon [deg] to the tangent plane at the first fix; depth [m, down]
+  angles: rad        # rad | deg: unit of psi, theta (heading, pitch), checked against the track's course
+  attitude: path     # path: heading = the smoothed course, pitch = -atan(z_dot / U) | recorded: the log's
+  mode: track        # track: the leader flies it with its controller | kinematic: the leader is the recorded motion
+  start_s: 0.0       # the run starts this far into the track [s]
+  smooth_s: 40.0     # smoother's cut-off period [s] (half amplitude there; 98 % at twice it)
+  max_gap_s: 30.0    # longer intervals between usable rows are refused; shorter ones bridged [s]
+  max_speed_mps: 3.0 # a sample interval faster than this is a jump [m/s]
+  jumps: smooth      # smooth: spread over jump_window_s before it | refuse
+  jump_window_s: 300.0

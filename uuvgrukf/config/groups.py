@@ -238,12 +238,21 @@ class GenerateConfig:
     # leader families mixed in the dataset (paper: spirals drawn from the ranges above; the others from
     # scenario.<family>); episodes are shared out evenly and each split is stratified by family
     families: list[str] = field(default_factory=lambda: ["paper"])
+    # recorded tracks (a glob of CSV or Parquet files, scenario.replay's columns and cleaning rules): the family
+    # ``replay`` cuts windows of scenario.duration_s from them (uuvgrukf.sim.replay)
+    tracks: str | None = None
 
     def check(self) -> None:
         require(self.episodes >= 1, f"generate.episodes must be >= 1, got {self.episodes}")
         require(len(self.families) >= 1, "generate.families must name at least one family")
         for f in self.families:
-            require(f in FAMILIES, f"generate.families: unknown family {f!r} (choose from {', '.join(FAMILIES)})")
+            require(f in FAMILIES or f == "replay",
+                    f"generate.families: unknown family {f!r} (choose from {', '.join(FAMILIES)}, replay)")
+        require(self.tracks is None or "replay" in self.families,
+                f"generate.tracks ({self.tracks!r}) is set but generate.families has no replay: add it, e.g. "
+                f"\"generate.families=[replay]\"")
+        require("replay" not in self.families or self.tracks is not None,
+                "generate.families: replay needs recorded tracks, generate.tracks=GLOB (CSV or Parquet files)")
         require(len(set(self.families)) == len(self.families), "generate.families: duplicate family names")
         require(len(self.splits) == 3 and all(x >= 0 for x in self.splits) and sum(self.splits) > 0,
                 f"generate.splits: expected 3 non-negative fractions (train, val, test), got {self.splits}")

@@ -139,7 +139,7 @@ class ReplayConfig:
     attitude: ReplayAttitude = ReplayAttitude.path
     mode: ReplayMode = ReplayMode.track
     start_s: float = 0.0  # where the run starts, from the track's first sample [s]
-    smooth_s: float = 30.0  # the smoother's cut-off period [s]: motion at this period keeps half its amplitude
+    smooth_s: float = 40.0  # the smoother's cut-off period [s]: motion at this period keeps half its amplitude
     max_gap_s: float = 30.0  # longest interval between usable samples that is bridged [s]; longer: refused
     max_speed_mps: float = 3.0  # a sample interval faster than this is a jump [m/s]
     jumps: JumpPolicy = JumpPolicy.smooth

@@ -11,7 +11,10 @@ switch equals that of the unsmoothed command (a turn segment of duration D at ra
 With U the constant horizontal speed, the plan is psi = psi0 + int r, [x_dot, y_dot] = U [cos psi, sin psi],
 z_dot = w_z, theta = -atan(w_z / U) (``pitch_on_path``; else 0). Positions are closed-form wherever r is
 constant (as in MATH S1: one segment is exactly the paper's spiral) and Gauss-Legendre integrals inside the
-switches of r. Shapes: per episode, schedules ``(S,)``; grids ``(E, T, 5)`` and ``(E, T)``.
+switches of r. A plan that tabulates itself (a recorded track, :class:`uuvgrukf.sim.replay.TrackPlan`: a
+``tabulate(t, pitch_on_path)`` method) gives its own grid, and may be ``kinematic``: the leader is then the plan
+itself, its state set to the plan's at every step (both loops), not flown by its controller.
+Shapes: per episode, schedules ``(S,)``; grids ``(E, T, 5)`` and ``(E, T)``.
 """
 
 from __future__ import annotations
@@ -103,6 +106,7 @@ class PlanGrid:
     eta_ddot: np.ndarray  # (E, T, 5)
     yaw_cmd: np.ndarray  # (E, T) commanded (unsmoothed) yaw rate
     dive_cmd: np.ndarray  # (E, T) commanded dive rate
+    kinematic: np.ndarray | None = None  # (E,) bool: the leader IS the plan (a replay's mode=kinematic); None: none
 
     @property
     def size(self) -> int:
@@ -151,7 +155,13 @@ def plan_grid(plans: list[EpisodePlan], t: np.ndarray, pitch_on_path: bool = Tru
     E, T = len(plans), t.size
     eta, eta_dot, eta_ddot = (np.empty((E, T, 5)) for _ in range(3))
     yaw_cmd, dive_cmd = np.empty((E, T)), np.empty((E, T))
+    kinematic = np.zeros(E, dtype=bool)
     for e, p in enumerate(plans):
+        tabulate = getattr(p, "tabulate", None)
+        if tabulate is not None:  # a recorded track's window (uuvgrukf.sim.replay)
+            eta[e], eta_dot[e], eta_ddot[e], yaw_cmd[e], dive_cmd[e] = tabulate(t, pitch_on_path)
+            kinematic[e] = bool(getattr(p, "kinematic", False))
+            continue
         p.yaw.check("yaw-rate schedule")
         p.dive.check("dive-rate schedule")
         U = p.speed
@@ -181,4 +191,4 @@ def plan_grid(plans: list[EpisodePlan], t: np.ndarray, pitch_on_path: bool = Tru
         eta_dot[e] = np.stack([U * c, U * s, w, theta_dot, r], -1)
         eta_ddot[e] = np.stack([-U * r * s, U * r * c, w_dot, theta_ddot, r_dot], -1)
         yaw_cmd[e], dive_cmd[e] = commanded(p.yaw, t), commanded(p.dive, t)
-    return PlanGrid(eta, eta_dot, eta_ddot, yaw_cmd, dive_cmd)
+    return PlanGrid(eta, eta_dot, eta_ddot, yaw_cmd, dive_cmd, kinematic if kinematic.any() else None)

@@ -12,7 +12,7 @@ from uuvgrukf.analysis.stats import LINK_FREE
 from uuvgrukf.config import GRU_ESTIMATORS
 from uuvgrukf.kernels import acoustic
 from uuvgrukf.report import claims as C
-from uuvgrukf.report import figure_data, kinds, link, output, tables
+from uuvgrukf.report import figure_data, kinds, link, output, replay, tables
 from uuvgrukf.report.document import Doc, fmt, fmt_stats
 from uuvgrukf.report.load import Job, Run, read_model_card, read_timeseries
 
@@ -34,7 +34,7 @@ def rgru_text(card: dict | None, summary: dict) -> str:
     """R_gru as the run used it (summary.json), else as the model card stored it; for the residual design, which
     has no R_gru, what it has instead."""
     if "residual" in (summary.get("predictor_design"), (card or {}).get("design")):
-        return ("none: the residual design (predictor=residual) has gains Q_j / (Q_j + R_j) per horizon instead, "
+        return ("none: the residual design (predictor=residual) has a gain per horizon and component instead, "
                 "see \"Residual design\"")
     used = summary.get("r_gru")
     if used:
@@ -193,6 +193,22 @@ def _claims(doc: Doc, outs: output.ReportDir, results: list[C.ClaimResult]) -> N
     doc.p(", ".join(f"{n} {v}" for v, n in C.verdict_counts(results).items()) + ".")
 
 
+def schedule_text(tr: dict) -> str:
+    """The learning-rate schedule of a training config (the model card's ``train``), in words."""
+    schedule = tr.get("schedule", "step")
+    if schedule == "step":
+        text = f"lr {tr.get('lr')} ×{tr.get('lr_gamma')} every {tr.get('lr_step')} epochs"
+    elif schedule == "cosine":
+        text = (f"lr {tr.get('lr')} with {tr.get('warmup_epochs')} warm-up epochs and a cosine decay to "
+                f"{tr.get('lr_min')}")
+    else:
+        text = (f"lr {tr.get('lr')} with {tr.get('warmup_epochs')} warm-up epochs, ×{tr.get('lr_gamma')} after "
+                f"{tr.get('lr_step')} epochs without a better validation loss")
+    stop = (f", early stopping after {tr.get('patience')} epochs without a better validation loss"
+            if tr.get("patience") else "")
+    return f"{tr.get('optimizer', 'adam')}, {text}{stop}"
+
+
 def residual_training_text(card: dict | None, where: str) -> str:
     """How the residual GRU was trained (its model card), in one paragraph."""
     if card is None:
@@ -200,21 +216,36 @@ def residual_training_text(card: dict | None, where: str) -> str:
     tr = card.get("train") or {}
     losses = [(fmt(a), fmt(b)) for a, b in zip(card.get("train_loss_per_epoch") or [],
                                                  card.get("val_loss_per_epoch") or [], strict=False)]
-    last = f"; last epoch's loss: training {losses[-1][0]}, validation {losses[-1][1]}" if losses else ""
-    return (f"Training (model card `{where}`): {tr.get('epochs')} epochs, lr {tr.get('lr')} ×{tr.get('lr_gamma')} "
-            f"every {tr.get('lr_step')} epochs, batch {tr.get('batch_size')}, clip {tr.get('clip')}, random loss "
-            f"masks at rates {tr.get('loss_rate_range')}; {card.get('n_train_windows')} training and "
-            f"{card.get('n_val_windows')} validation windows ({card.get('split')}){last}; "
-            f"{fmt(card.get('wall_time_s'))} s.")
+    kept = card.get("kept_epoch") or len(losses)
+    last = ""
+    if losses and 1 <= kept <= len(losses):
+        last = (f"; {len(losses)} epochs run, the weights of epoch {kept} kept (training loss {losses[kept - 1][0]}, "
+                f"validation {losses[kept - 1][1]})")
+    noise = card.get("input_noise") or tr.get("input_noise")
+    noise_text = (f"; histories with positioning noise std {noise} (train.input_noise)" if noise
+                  else "; exact packets in the histories (no train.input_noise)")
+    return (f"Training (model card `{where}`): up to {tr.get('epochs')} epochs, {schedule_text(tr)}, batch "
+            f"{tr.get('batch_size')}, clip {tr.get('clip')}, random loss masks at rates {tr.get('loss_rate_range')}"
+            f"{noise_text}; {card.get('n_train_windows')} training and {card.get('n_val_windows')} validation "
+            f"windows ({card.get('split')}){last}; {fmt(card.get('wall_time_s'))} s.")
+
+
+GAIN_TEXT = {
+    "calibrated": "the residual times its calibrated gain a_j (predictor.gain=calibrated: per horizon and "
+                  "component, the validation least-squares slope of the true residual on the predicted one, "
+                  "clipped to [0, 1])",
+    "qr": "the residual times the gain Q_j / (Q_j + R_j) (predictor.gain=qr; R_j: the GRU residual's validation "
+          "error, Q_j: the kinematic prediction's own error)",
+}
 
 
 def _residual(doc: Doc, outs: output.ReportDir, run: Run, card: dict | None, where: str) -> None:
     """The residual design's section: what its estimators are, the gains per horizon, its training."""
     doc.h(2, "Residual design (predictor=residual)")
+    gain = run.summary.get("gain_kind") or "qr"  # a run recorded before predictor.gain used Q / (Q + R)
     doc.p("The GRU predicts the residual of the kf's own kinematic prediction directly at each horizon h_j, from "
           "the flagged packet history; the estimators run the kf and add a correction that never enters the "
-          "filter: `gru` the whole predicted residual, `gru_kf` the residual times the gain Q_j / (Q_j + R_j) "
-          "(R_j: the GRU residual's validation error, Q_j: the kinematic prediction's own error), `hybrid` the "
+          f"filter: `gru` the whole predicted residual, `gru_kf` {GAIN_TEXT.get(gain, gain)}, `hybrid` the "
           "residual times a shrinkage gate. They are not the paper's GRU-only and GRU-KF, so the paper's claims "
           "on those are not measured above. Gains as this run used them (all of R_j and Q_j in "
           "`tables/residual_design.csv`), and the model card's validation position RMSE per horizon:")
@@ -237,6 +268,7 @@ def report_run(run: Run, target: Path) -> Path:
         _header(doc, run, comparison, card, card_where)
 
         m = run.config["metrics"]
+        replay.write(doc, outs, run)  # a recorded leader (scenario=replay); nothing for the other kinds
         link.write(doc, outs, run)
         if run.predictor_design == "residual":
             _residual(doc, outs, run, card, card_where)

@@ -40,7 +40,7 @@ from uuvgrukf.sim.medium import decide_frame
 from uuvgrukf.sim.params import SimParams
 
 Sim = namedtuple("Sim", "dt T N F first_after tol age_edges band last_change period plan_rows plan_eta plan_dot "
-                        "plan_ddot offsets metrics")
+                        "plan_ddot offsets metrics kinematic")
 Ctrl = namedtuple("Ctrl", "c1 k h beta phi sw centres width gamma sigma dt rbf compensate")
 PlantK = namedtuple("PlantK", "mode substeps damping frequency lumped has_current cur_var cur_freq hold_tau munk "
                               "nom_rest nom_nw has_tau_max has_rate")
@@ -144,7 +144,8 @@ class Prepared:
 
         self.sim = Sim(float(dt), int(T), int(N), int(F), int(first_after), float(TOL), _c(AGE_EDGES), _c(band),
                        _c(last_change, np.int64), int(period), _c(params.plan_rows, np.int64), _c(plan.eta),
-                       _c(plan.eta_dot), _c(plan.eta_ddot), _c(params.offsets).reshape(-1, 3), bool(metrics))
+                       _c(plan.eta_dot), _c(plan.eta_ddot), _c(params.offsets).reshape(-1, 3), bool(metrics),
+                       _c(np.zeros(plan.size, bool) if plan.kinematic is None else plan.kinematic, bool))
         self._estimators(estimator, eta0, eta_dot0, params, dt, bool(inputs.compensate))
         self.state = self._state(params, eta0, eta_dot0, hydro)
         noise = inputs.noise if inputs.noise is not None else np.zeros((0, 1, 1, 10))

@@ -965,8 +965,13 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
     nf = IN.noise.shape[2] if has_noise else 1
     has_dk = C.compensate and PK.has_current
     bad_k, bad_what = -1, -1
+    kinematic = S.kinematic[pr]  # a kinematic replay: the leader is its plan
     for k in range(k0, k1):
         t = k * dt
+        if kinematic:
+            for j in range(5):
+                eta[0, j] = plan_eta[pr, k, j]
+                ed[0, j] = plan_dot[pr, k, j]
         for j in range(5):
             leader[j] = eta[0, j]
             leader[5 + j] = ed[0, j]

@@ -73,6 +73,9 @@ class Episodes:
         cols["family"] = np.array(self.families or ["paper"] * self.size, dtype=object)
         cols["speed"] = np.array([p.speed for p in plans])
         cols["switches"] = np.array([p.yaw.times.size + p.dive.times.size - 2 for p in plans], dtype=np.int64)
+        if any(getattr(p, "fit", None) is not None for p in plans):  # recorded tracks: which file, which window
+            cols["track"] = np.array([p.fit.track.path if getattr(p, "fit", None) else "" for p in plans], object)
+            cols["track_start_s"] = np.array([p.offset_s if getattr(p, "fit", None) else np.nan for p in plans])
         return cols
 
 
@@ -218,6 +221,8 @@ def build_params(cfg: Config, episodes: Episodes, with_followers: bool = True, r
 
 def _plan_key(p: EpisodePlan) -> tuple:
     """Everything that defines a plan's grid, hashable."""
+    if hasattr(p, "tabulate"):  # a recorded track's window (uuvgrukf.sim.replay.TrackPlan)
+        return p.key()
     sched = tuple(tuple(np.asarray(a, float).tolist())
                   for sc in (p.yaw, p.dive) for a in (sc.times, sc.values, sc.ramps))
     return (float(p.speed), float(p.x0), float(p.y0), float(p.z0), float(p.psi0), *sched)
@@ -239,7 +244,8 @@ def slot_shift(formation) -> np.ndarray:
 
 def initial_state(cfg: Config, params: SimParams) -> tuple[np.ndarray, np.ndarray]:
     """(eta, eta_dot) at t = 0, ``(B, N, 5)``: the leader at the plan start with theta = 0 and surge U
-    (MATH §7: "yaw, surge u, remaining states 0"); the followers where ``scenario.followers_init`` puts them
+    (MATH §7: "yaw, surge u, remaining states 0"; a kinematic replay's leader, which is its plan, at the plan's
+    state); the followers where ``scenario.followers_init`` puts them
     relative to ``scenario.start``, carried into each plan's own start frame (so every kind starts with the
     paper's formation errors; for a plan that starts at ``scenario.start`` they are the given states).
 
@@ -268,4 +274,9 @@ def initial_state(cfg: Config, params: SimParams) -> tuple[np.ndarray, np.ndarra
         eta0[:, i, 3] = f[3]
         eta0[:, i, 4] = f[4] + turn
         nu0[:, i, 0] = f[5]
-    return eta0, body_to_ned(eta0, nu0)
+    eta_dot0 = body_to_ned(eta0, nu0)
+    if params.plan.kinematic is not None:
+        kin = params.plan.kinematic[params.plan_rows]
+        eta0[kin, 0] = params.plan.eta[params.plan_rows[kin], 0]
+        eta_dot0[kin, 0] = params.plan.eta_dot[params.plan_rows[kin], 0]
+    return eta0, eta_dot0

@@ -215,6 +215,8 @@ def _loop(params, estimator, eta0, eta_dot0, inputs, progress, row_names, rows, 
     tau = np.zeros((B, N, 5)) if hydro is None else linearising_tau(hydro.nominal, eta, eta_dot, np.zeros((B, N, 5)))
     report_every = max(1, T // 100)
     plan, plan_rows = (params.plan.eta, params.plan.eta_dot, params.plan.eta_ddot), params.plan_rows
+    # a kinematic replay's rows: the leader is its plan (its state set to the plan's at every step)
+    kin = None if params.plan.kinematic is None else params.plan.kinematic[plan_rows]
     if stream is not None:
         after = after_mask(T, dt, stream.t0_s)
         last_change = stream.last_change[stream.plan_rows]  # (B, T)
@@ -222,6 +224,8 @@ def _loop(params, estimator, eta0, eta_dot0, inputs, progress, row_names, rows, 
     for k in range(T):
         t = k * dt
         plan_eta, plan_dot, plan_ddot = (a[plan_rows, k] for a in plan)
+        if kin is not None:
+            eta[kin, 0], eta_dot[kin, 0] = plan_eta[kin], plan_dot[kin]
         leader = np.concatenate([eta[:, 0], eta_dot[:, 0]], -1)
         is_bc = bool(inputs.broadcast[k])
         m = int(broadcast_index[k])

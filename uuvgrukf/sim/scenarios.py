@@ -11,6 +11,9 @@
 - ``random``: yaw and dive rate piecewise constant, values uniform within the maxima, switching after
   ``d_min + Exp(switch_mean_s - d_min)`` s (mean exactly ``switch_mean_s``; d_min is the longest smoothing, so
   switches never overlap); a dive turns back at the ends of ``depth_range``.
+- ``replay``: a recorded vehicle's track (:mod:`uuvgrukf.sim.replay`), from ``scenario.replay.start_s``; drawn
+  (``evaluate.leader=drawn``, the ``replay`` family of ``generate.tracks``): a window of ``scenario.duration_s`` at
+  a random start.
 
 Every switch is smoothed (:mod:`uuvgrukf.kernels.plan`) over tau = max(min_switch_s, 15/8 |jump| / bound) with
 the bound ``yaw_accel_max`` for the yaw rate and ``pitch_rate_max * U`` for the dive rate (|theta_dot| <=
@@ -192,6 +195,10 @@ def nominal_plan(cfg: Config) -> EpisodePlan:
     if s.kind is ScenarioKind.yoyo:
         y = s.yoyo
         return yoyo_plan(s, s.start, y.depth_min_m, y.depth_max_m, y.dive_angle_deg, horizon)
+    if s.kind is ScenarioKind.replay:  # the recorded track from scenario.replay.start_s (uuvgrukf.sim.replay)
+        from uuvgrukf.sim.replay import scenario_plan
+
+        return scenario_plan(s)
     # waypoints and random are random by nature: the nominal plan is the one of the scenario's own stream
     # (waypoints turn at the nominal scenario.waypoints.turn_radius_m)
     rng = np.random.default_rng(cfg.seed)
@@ -205,6 +212,10 @@ def drawn_plan(family: str, cfg: Config, rng: np.random.Generator, start=None) -
     the start pose too unless given (x, y from generate.start_xy, depth from generate.start_depth, any psi)."""
     s, g = cfg.scenario, cfg.generate
     horizon = s.duration_s
+    if family == "replay":  # a window of scenario.duration_s of a recorded track (uuvgrukf.sim.replay)
+        from uuvgrukf.sim.replay import drawn_window, track_files
+
+        return drawn_window(s, rng, track_files(g.tracks) if g.tracks else None)
     if start is None:
         start = (rng.uniform(*g.start_xy), rng.uniform(*g.start_xy), rng.uniform(*g.start_depth),
                  rng.uniform(-math.pi, math.pi))

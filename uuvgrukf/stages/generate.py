@@ -1,5 +1,9 @@
 """``uuvgrukf generate``: leader episodes (the paper's spiral dives and the manoeuvre families) to Parquet (DESIGN §7).
 
+With ``generate.tracks`` (a glob of recorded tracks) the family ``replay`` cuts windows of ``scenario.duration_s``
+from them (:func:`uuvgrukf.sim.replay.drawn_window`); the dataset's metadata ``"tracks"`` records each file's path,
+SHA-256 and cleaning, and its episode table the file and window start (``track``, ``track_start_s``).
+
 Episode 0 is the configured scenario (by default the paper's, MATH §7) and is always in the ``test`` split, so
 that evaluating on the paper scenario is out of sample for the default GRU; the paper preset trains on it
 explicitly. The other episodes draw radius, yaw rate, dive rate, start pose, current and uncertainty phase from
@@ -96,6 +100,17 @@ def assign_splits(n: int, fractions: list[float], seed: int, families: list[str]
     return splits
 
 
+def recorded_tracks(episodes: Episodes) -> list[dict]:
+    """The recorded tracks (``generate.tracks``, a replay scenario's file) the episodes fly windows of, once each
+    in order of first use, with their hashes and cleaning (the dataset's metadata ``"tracks"``)."""
+    seen: dict[str, dict] = {}
+    for p in episodes.plans or ():
+        fit = getattr(p, "fit", None)
+        if fit is not None and fit.key not in seen:
+            seen[fit.key] = fit.track.record()
+    return list(seen.values())
+
+
 # bytes of one dataset row: episode (int32), split and family (object pointers), t and the 15 state columns
 ROW_BYTES = 4 + 8 + 8 + 8 + (len(ETA) + len(ETA_DOT) + len(NU)) * 8
 
@@ -126,7 +141,11 @@ def run_generate(cfg: Config) -> dict:
     start = time.perf_counter()
     check_memory(cfg, available_memory_bytes())
     ensure_writable(cfg.paths.dataset)
-    episodes = draw_episodes(cfg)
+    episodes = draw_episodes(cfg)  # recorded tracks are read and cleaned here, before the rollout
+    if cfg.generate.tracks:
+        n = sum(f == "replay" for f in (episodes.families or ()))
+        log.info("generate: %d windows of %g s from %d recorded tracks (%s)", n, cfg.scenario.duration_s,
+                 len(recorded_tracks(episodes)), cfg.generate.tracks)
     params = build_params(cfg, episodes, with_followers=False)
     eta0, eta_dot0 = initial_state(cfg, params)
     B, T = params.batch, params.n_steps
@@ -154,7 +173,7 @@ def run_generate(cfg: Config) -> dict:
     frame = pd.DataFrame(cols)
     table = pd.DataFrame({"episode": np.arange(B, dtype=np.int32), "split": splits, **episodes.as_columns()})
     config_yaml = yaml.safe_dump(to_dict(cfg), sort_keys=False)
-    path = dataset.write_dataset(cfg.paths.dataset, frame, table, config_yaml)
+    path = dataset.write_dataset(cfg.paths.dataset, frame, table, config_yaml, recorded_tracks(episodes))
     counts = {s: splits.count(s) for s in dataset.SPLITS}
     wall = time.perf_counter() - start
     log.info("generate: wrote %s (%d rows; splits %s) in %.1f s", path, len(frame), counts, wall)
