@@ -83,6 +83,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", default="32,64,128,256,512")
     ap.add_argument("--episodes", type=int, default=None,
                     help="episodes to generate (default: enough for the largest size's train split)")
+    ap.add_argument("--resume", action="store_true",
+                    help="keep the sizes whose checkpoint and card are already in --out (their card's training time)")
     ap.add_argument("overrides", nargs="*", help="extra overrides for generate and train (e.g. predictor.hidden=64)")
     args = ap.parse_args(argv)
     import pandas as pd
@@ -100,11 +102,15 @@ def main(argv: list[str] | None = None) -> int:
         rows = []
         for size in sizes:
             model = out / f"residual_{size}.pt"
-            start = time.perf_counter()
-            api.train([*common, "predictor=residual", f"train.episodes={size}", f"paths.model={model}",
-                       f"hydra.run.dir={out}/logs/train_{size}"])
-            wall = time.perf_counter() - start
-            card = json.loads(model.with_suffix(".json").read_text())
+            if args.resume and model.exists() and model.with_suffix(".json").exists():
+                card = json.loads(model.with_suffix(".json").read_text())
+                wall = card["wall_time_s"]
+            else:
+                start = time.perf_counter()
+                api.train([*common, "predictor=residual", f"train.episodes={size}", f"paths.model={model}",
+                           f"hydra.run.dir={out}/logs/train_{size}"])
+                wall = time.perf_counter() - start
+                card = json.loads(model.with_suffix(".json").read_text())
             rows += curve_rows(size, card, wall)
             print(f"{size} episodes: {wall:.0f} s, {card['epochs_run']} epochs (best {card['best_epoch']})",
                   flush=True)
