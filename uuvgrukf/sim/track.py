@@ -251,8 +251,8 @@ def _gaps(t: np.ndarray, rows: np.ndarray, path: str, csv: bool, max_gap_s: floa
     for j in np.flatnonzero(dt > GAP_FACTOR * typical):
         events.append({"kind": "gap", "action": "bridged", "row": int(rows[j + 1]), "t_s": float(t[j]),
                        "gap_s": float(dt[j])})
-        log.warning("replay: %s: bridged a gap of %.4g s after row %d (t = %.6g s; samples every %.3g s)", path,
-                    dt[j], rows[j], t[j], typical)
+        log.warning("replay: %s: bridged a gap of %.4g s between rows %d and %d (from t = %.6g s; samples every "
+                    "%.3g s)", path, dt[j], rows[j], rows[j + 1], t[j], typical)
 
 
 def _jumps(t, xyz, rows, path, csv, pos, max_speed, policy, window_s, events):
