@@ -597,7 +597,12 @@ def test_a_residual_run_shows_its_design_and_scores_no_gru_claim(work, tmp_path,
     assert gains["horizon_s"].tolist() == summary["horizons_s"] == card["horizons_s"]
     np.testing.assert_allclose(gains[[f"gain_{q}" for q in mf.QUANTITIES]].to_numpy(), summary["gains"], rtol=1e-12)
     np.testing.assert_allclose(gains["validation_rmse_gru_m"], card["validation_position_rmse_m"]["all"]["gru"])
-    assert f"Training (model card `{model.with_suffix('.json')}`): {card['train']['epochs']} epochs" in md
+    np.testing.assert_allclose(gains[[f"gain_{q}" for q in mf.QUANTITIES]].to_numpy(), card["gains_calibrated"],
+                               rtol=1e-12)  # gru_kf's gain is the calibrated one (predictor.gain's default)
+    np.testing.assert_allclose(gains["validation_rmse_gru_calibrated_m"],
+                               card["validation_position_rmse_m"]["all"]["gru_calibrated"])
+    assert f"Training (model card `{model.with_suffix('.json')}`): up to {card['train']['epochs']} epochs, adamw" in md
+    assert f"the weights of epoch {card['kept_epoch']} kept" in md and "calibrated gain a_j" in md
     claims = pd.read_csv(out / "tables" / "claims.csv", dtype={"row": str}).set_index("row")
     gru_rows = [c.row for c in CLAIMS if {c.estimator, c.other} & {"gru", "gru_kf"}] + ["19"]
     assert (claims.loc[gru_rows, "verdict"] == "not measured").all()

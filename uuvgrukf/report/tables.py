@@ -173,12 +173,14 @@ def age_cells() -> list[tuple[str, Cell]]:
     return [(age_label(name), cell(name)) for name, _, _ in AGE_BINS]
 
 
-VALIDATION = ("gru", "kinematic", "hold")  # the model card's validation position RMSE per horizon, of these
+# the model card's validation position RMSE per horizon, of these
+VALIDATION = ("gru", "gru_calibrated", "kinematic", "hold")
 
 
 def residual_frame(summary: Mapping, card: Mapping | None) -> pd.DataFrame:
-    """Per horizon h_j of the residual design: the gain Q_j / (Q_j + R_j), R_j and Q_j per quantity (as the run
-    used them: summary.json, else the model card) and the card's validation position RMSE [m] of the GRU, the
+    """Per horizon h_j of the residual design: gru_kf's gain (the calibrated slope, or Q_j / (Q_j + R_j) under
+    predictor.gain=qr), R_j and Q_j per quantity (as the run used them: summary.json, else the model card) and the
+    card's validation position RMSE [m] of the GRU (whole residual, and scaled by the calibrated gain), the
     kinematic prediction and holding the packet (empty without a card)."""
     src = summary if summary.get("gains") is not None else (card or {})
     val = ((card or {}).get("validation_position_rmse_m") or {}).get("all") or {}
