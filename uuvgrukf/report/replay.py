@@ -10,6 +10,7 @@ file is still there; the saved time series (the leader's plan ``d_x, d_y, d_z`` 
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -35,19 +36,20 @@ MODES = {
 def _recorded(run: Run) -> tuple[dict | None, object | None]:
     """(the replay record, the cleaned track or None): summary.json's, else recomputed from the config."""
     from uuvgrukf.config import load
-
-    record = run.summary.get("replay")
-    try:
-        cfg = load(run.config)
-    except UserError:
-        return record, None
     from uuvgrukf.sim.replay import fit_for, replay_summary
 
+    record = run.summary.get("replay")
+    logger = logging.getLogger("uuvgrukf")
+    level = logger.level
+    logger.setLevel(logging.ERROR)  # evaluate logged the repairs; the report shows them in its table
     try:
+        cfg = load(run.config)  # reads and cleans the track again, where it still is
         fit = fit_for(cfg.scenario.replay)
         record = record or replay_summary(cfg)
     except UserError:
         return record, None
+    finally:
+        logger.setLevel(level)
     same = record is not None and record.get("sha256") == fit.track.sha256
     return record, fit.track if same else None
 
@@ -71,14 +73,15 @@ def cleaning_table(record: dict) -> Table:
 
 
 def draw_track(path: Path, samples, t, plan, flown, events: list[dict], title: str) -> Path:
-    """Plan view (east horizontal, north up) and depth against time: the recorded samples (dots, where given),
-    the resampled track (the plan) and the leader's flown path; smoothed jumps and bridged gaps marked."""
+    """Plan view (east horizontal, north up) and depth against time: the recorded samples as logged (dots, where
+    given; the usable rows, outliers left out, jumps not yet smoothed), the resampled track (the plan) and the
+    leader's flown path; smoothed jumps and bridged gaps marked."""
     fig = _figure(13, 5.5, left=0.07, right=0.98, bottom=0.1, top=0.88, wspace=0.22)
     ax_xy, ax_z = fig.subplots(1, 2)
     if samples is not None:
         st, sx = samples
-        ax_xy.plot(sx[:, 1], sx[:, 0], ".", color="0.55", markersize=2.5, label="recorded samples (cleaned)")
-        ax_z.plot(st, sx[:, 2], ".", color="0.55", markersize=2.5, label="recorded samples (cleaned)")
+        ax_xy.plot(sx[:, 1], sx[:, 0], ".", color="0.55", markersize=2.5, label="recorded samples, as logged")
+        ax_z.plot(st, sx[:, 2], ".", color="0.55", markersize=2.5, label="recorded samples, as logged")
     ax_xy.plot(plan[:, 1], plan[:, 0], color="tab:blue", linewidth=1.2, label="replayed track (the plan)")
     ax_xy.plot(flown[:, 1], flown[:, 0], color="tab:red", linewidth=0.9, linestyle="--", label="leader, flown")
     ax_xy.plot(plan[:1, 1], plan[:1, 0], "o", color="tab:blue", markersize=4)
@@ -153,12 +156,13 @@ def write(doc: Doc, outs: ReportDir, run: Run) -> None:
     samples = None
     if track is not None:
         sel = (track.t >= start - 1e-9) & (track.t <= start + t[-1] + 1e-9)
-        samples = (track.t[sel], track.xyz[sel])
+        samples = (track.t[sel], track.logged[sel])
     title = f"Recorded leader: {Path(record['path']).name}"
     plot = Plot("replay_track", draw_track, {"samples": samples, "t": t + start, "plan": plan, "flown": flown,
                                              "events": events, "title": title},
                 f"The replayed track (the resampled recording, the leader's plan) and the leader's flown path, first "
-                f"saved episode; left plan view, right depth against the track's time; grey dots the cleaned "
-                f"samples, vertical lines smoothed jumps (orange) and bridged gaps (purple). Flown − track: max "
-                f"{fmt(float(dev.max()))} m, RMS {fmt(float(np.sqrt((dev**2).mean())))} m.")
+                f"saved episode; left plan view, right depth against the track's time; grey dots the usable samples "
+                f"as logged (before their jumps were smoothed), vertical lines smoothed jumps (orange) and bridged "
+                f"gaps (purple). Flown − track: max {fmt(float(dev.max()))} m, RMS "
+                f"{fmt(float(np.sqrt((dev**2).mean())))} m.")
     doc.img(outs.figure(plot), plot.caption)

@@ -64,6 +64,7 @@ class Track:
     sha256: str  # of the file's bytes
     t: np.ndarray  # [s] from the first usable row
     xyz: np.ndarray  # x north, y east, z down [m] (after the repairs)
+    logged: np.ndarray  # the same samples' positions as logged, before any jump was smoothed [m]
     psi: np.ndarray | None  # [rad], unwrapped; None when the file has no heading
     theta: np.ndarray | None  # [rad]; None when the file has no pitch
     rows: np.ndarray  # the data row (from 1) of every sample
@@ -162,14 +163,14 @@ def _load(path: str, _mtime: int, _size: int, latlon: bool, angles: str, attitud
                         f"({zkey} is the depth, positive down; a height column, z up, must be negated)")
     t = t_raw - t_raw[0]
     _gaps(t, rows, path, csv, max_gap_s, events)
-    t, xyz, rows, keep = _jumps(t, xyz, rows, path, csv, pos, max_speed, jumps, window_s, events)
+    t, xyz, logged, rows, keep = _jumps(t, xyz, rows, path, csv, pos, max_speed, jumps, window_s, events)
     angles_rad = {}
     for a in ("psi", "theta"):
         col = names[a]
         if col in values:
             angles_rad[a] = _angle(values[col][keep], a, col, angles, t, xyz, rows, path, csv)
     psi = np.unwrap(angles_rad["psi"]) if "psi" in angles_rad else None
-    return Track(path=path, sha256=file_sha256(p), t=t, xyz=xyz, psi=psi, theta=angles_rad.get("theta"),
+    return Track(path=path, sha256=file_sha256(p), t=t, xyz=xyz, logged=logged, psi=psi, theta=angles_rad.get("theta"),
                  rows=rows, origin=origin, events=tuple(events))
 
 
@@ -256,9 +257,10 @@ def _gaps(t: np.ndarray, rows: np.ndarray, path: str, csv: bool, max_gap_s: floa
 
 
 def _jumps(t, xyz, rows, path, csv, pos, max_speed, policy, window_s, events):
-    """Drop outlier samples and smooth (or refuse) the jumps; (t, xyz, rows, the kept indices of the input)."""
+    """Drop outlier samples and smooth (or refuse) the jumps; (t, xyz, xyz as logged, rows, the kept indices of
+    the input)."""
     keep = np.arange(t.size)
-    xyz = xyz.copy()
+    logged, xyz = xyz, xyz.copy()
     previous_jump = -math.inf  # a smoothing window never reaches back past the previous jump
     key = ", ".join(pos)
     for _ in range(t.size):
@@ -276,7 +278,7 @@ def _jumps(t, xyz, rows, path, csv, pos, max_speed, policy, window_s, events):
                            "offset_m": float(np.linalg.norm(dp[j]))})
             log.warning("replay: %s: dropped an outlier sample %.4g m off the track (row %d, t = %.6g s)", path,
                         np.linalg.norm(dp[j]), rows[j + 1], t[j + 1])
-            t, xyz, rows, keep = (np.delete(a, j + 1, axis=0) for a in (t, xyz, rows, keep))
+            t, xyz, logged, rows, keep = (np.delete(a, j + 1, axis=0) for a in (t, xyz, logged, rows, keep))
             continue
         if policy == "refuse":
             raise UserError(f"{where}: a jump of {np.linalg.norm(dp[j]):.4g} m in {dt[j]:.4g} s ({speed[j]:.4g} m/s) "
@@ -304,7 +306,7 @@ def _jumps(t, xyz, rows, path, csv, pos, max_speed, policy, window_s, events):
                     "(t = %.6g s) over the %.4g s before it (+%.3g m/s)", path, np.linalg.norm(excess), speed[j],
                     max_speed, rows[j + 1], t[j + 1], span, added)
         previous_jump = t[j + 1]
-    return t, xyz, rows, keep
+    return t, xyz, logged, rows, keep
 
 
 def _angle(raw, what, col, unit, t, xyz, rows, path, csv) -> np.ndarray:
