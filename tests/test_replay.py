@@ -236,3 +236,30 @@ def test_a_kinematic_leader_is_the_recorded_motion_and_a_drawn_one_a_window(tmp_
     ranges = plan_ranges(drawn)  # the out-of-distribution check's ranges: every drawn window's plan
     assert 1.45 < ranges["speed"][0] <= ranges["speed"][1] < 1.55
     assert 0.027 < ranges["yaw_rate"][0] <= ranges["yaw_rate"][1] < 0.033
+
+
+def test_a_slow_replay_is_out_of_the_gru_s_distribution_and_the_report_shows_the_track(tmp_path):
+    """A 0.3-m/s track (a glider's speed) against a card trained at 1.5 m/s: the coverage check names the speed.
+    The run's report has the replay section: the file, the repairs table, the track next to the flown path."""
+    from uuvgrukf import api
+    from uuvgrukf.config import Features
+    from uuvgrukf.predictor.coverage import out_of_distribution, training_ranges
+    from uuvgrukf.stages.evaluate import plan_ranges
+
+    t = np.arange(0.0, 200.0 + 1e-9, PERIOD)
+    X = helix_leader(t, radius=10.0)  # U = 0.3 m/s
+    frame = pd.DataFrame({"t": t, "x": X[:, 0], "y": X[:, 1], "z": X[:, 2]})
+    frame.loc[[10, 11], "x"] = np.nan  # a repair for the table
+    path = write(frame, tmp_path / "slow.csv")
+    cfg = replay_config(path)
+    card = training_ranges(helix_leader(np.arange(0.0, 1500.0, 0.1)))  # the paper's spiral at 1.5 m/s
+    lines = out_of_distribution(card, cfg, Features.increment, plan_ranges(cfg))
+    assert any(line.startswith("horizontal speed") for line in lines), lines
+    run = api.evaluate(["debug=tiny", "scenario=replay", f"scenario.replay.path={path}", "sim.backend=numpy",
+                        "evaluate.episodes=1", "evaluate.estimators=[kf]", "evaluate.progress=false"],
+                       run_dir=tmp_path / "run")
+    report = api.report(run)
+    text = (report / "report.md").read_text()
+    section = text[text.index("## A recorded leader"):]
+    assert path in section and file_sha256(tmp_path / "slow.csv") in section and "missing_values (dropped)" in section
+    assert (report / "figures" / "replay_track.png").is_file() and (report / "tables" / "replay_cleaning.csv").is_file()
