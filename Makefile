@@ -8,7 +8,7 @@ PIP_ARGS ?=
 ARGS    ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow lint bench demo sweep paper estimators learning-curve plant families link mac clean
+.PHONY: help setup test test-slow lint bench demo sweep paper estimators learning-curve plant families link mac replay clean
 DEMO_RUN  := data/runs/demo
 SWEEP_DIR := data/sweeps/loss_rate
 PAPER_RUN := data/runs/paper
@@ -96,6 +96,9 @@ LC_DIR   := data/learning_curve
 LC_SIZES ?= 32,64,128,256,512
 learning-curve: $(STAMP) ## the residual predictor's validation error against the number of training episodes
 	$(BIN)/python benchmarks/learning_curve.py --out $(LC_DIR) --sizes $(LC_SIZES) scenario.duration_s=600 $(ARGS)
+
+replay: $(STAMP) ## a glider's recorded mission as the leader (issue 21): hold/kf/imm/gru_kf at 10 % / 30 % loss (gru_kf: the GRU of make estimators)
+	$(BIN)/python benchmarks/replay_demo.py $(ARGS)
 
 plant: $(STAMP) ## §5.1 + §5.2 on plant=hydro (mismatch 0/0.2/0.4, RBF on/off) next to plant=fl (needs the GRU of make demo)
 	@test -f data/models/gru.pt || { echo "error: no model at data/models/gru.pt; run make demo (or uuvgrukf generate && uuvgrukf train) first"; exit 2; }
