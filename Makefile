@@ -190,4 +190,4 @@ mac: $(STAMP) ## three followers on a shared medium: aloha/tdma x relay off/on x
 
 clean: ## remove generated data (keeps .venv)
 	rm -rf data/leader.parquet data/models data/runs data/sweeps data/logs data/paper data/estimators data/plant data/families \
-		data/link data/link_lossy data/mac
+		data/link data/link_lossy data/mac data/replay
