@@ -15,7 +15,7 @@ makes what it learnt of its own biases wrong for the new heading); depth from it
 heading and pitch in degrees, times as ISO 8601 stamps. And the glitches of a real log: three lost records (empty
 cells), a record written twice, a 20-s logging stall, and one bad GPS fix 40 m off at the last surfacing. Positions
 are written as lat, lon on WGS-84 (the tangent plane at the mission's start off Cape Cod,
-:func:`uuvgrukf.sim.geodesy.from_plane`): replay it with ``scenario.replay.latlon=true
+:func:`uuvgrukf.config.track.from_plane`): replay it with ``scenario.replay.latlon=true
 scenario.replay.angles=deg``.
 
 Beside it, ``OUT_truth.csv`` holds where the glider really was (t in seconds, x north, y east, z down [m]), to
@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from uuvgrukf.sim.geodesy import from_plane
+from uuvgrukf.config.track import from_plane
 
 ORIGIN = (41.45, -70.55)  # [deg] the mission's start
 START = pd.Timestamp("2024-06-01T12:00:00Z")

@@ -117,7 +117,7 @@ def main() -> int:
     header = ["loss", "estimator", "leader-estimate RMSE [m]", "− kf (paired)", "follower max error [m]",
               "− kf (paired)"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + ["| " + " | ".join(r) + " |" for r in rows]
-    from uuvgrukf.sim.track import load_track
+    from uuvgrukf.config.track import load_track
 
     track = load_track(replay_config(log_path))
     repairs = "; ".join(repair_text(e) for e in track.events)

@@ -17,13 +17,12 @@ from tests.conftest import assert_user_error, helix_leader, run_cli, short_confi
 from uuvgrukf.config import EvaluateConfig, GenerateConfig, ScenarioKind, SimBackend, SimConfig
 from uuvgrukf.config.checks import validate
 from uuvgrukf.config.scenario import AngleUnit, JumpPolicy, ReplayConfig, ReplayMode
+from uuvgrukf.config.track import file_sha256, from_plane, load_track
 from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.base import Ideal
-from uuvgrukf.sim.geodesy import from_plane
 from uuvgrukf.sim.params import build_params, initial_state, nominal_episodes
 from uuvgrukf.sim.replay import fit_for, replay_summary
 from uuvgrukf.sim.rollout import RolloutInputs, rollout
-from uuvgrukf.sim.track import file_sha256, load_track
 
 PERIOD = 4.0  # the log's sampling [s]
 LAT0, LON0 = 43.07, -70.71  # the first fix of the lat/lon copies

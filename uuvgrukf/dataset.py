@@ -86,7 +86,7 @@ def write_dataset(path: str | Path, frame: pd.DataFrame, episodes: pd.DataFrame,
                   tracks: list[dict] | None = None) -> Path:
     """Write atomically with the schema and metadata of DESIGN §7 (a frame without ``family`` is all
     ``paper``). ``tracks``: the recorded tracks the ``replay`` episodes were cut from (each file's path, SHA-256,
-    samples and cleaning, :meth:`uuvgrukf.sim.track.Track.record`), kept under the metadata key ``"tracks"``."""
+    samples and cleaning, :meth:`uuvgrukf.config.track.Track.record`), kept under the metadata key ``"tracks"``."""
     path = Path(path)
     if "family" not in frame:
         frame = frame.assign(family="paper")

@@ -131,7 +131,7 @@ class RandomConfig:
 @dataclass(frozen=True)
 class ReplayConfig:
     """A recorded track as the leader (scenario=replay): the file, its units and the cleaning rules (README "A
-    recorded leader"; uuvgrukf.sim.track reads and cleans, uuvgrukf.sim.replay resamples)."""
+    recorded leader"; uuvgrukf.config.track reads and cleans, uuvgrukf.sim.replay resamples)."""
 
     path: str | None = None  # CSV or Parquet: t, x, y, z [, psi, theta] (or t, lat, lon, depth [, heading, pitch])
     latlon: bool = False  # the file holds lat, lon [deg], depth [m]: the tangent plane at the first fix
@@ -183,7 +183,7 @@ class ScenarioConfig:
         if self.kind is not ScenarioKind.replay:
             raise UserError(f"scenario.duration_s: null (the recorded track's length) needs scenario=replay; set a "
                             f"duration for scenario.kind={self.kind.value}")
-        from uuvgrukf.sim.track import load_track  # the track decides; config code imports it only here
+        from uuvgrukf.config.track import load_track  # the track decides; config code imports it only here
 
         track = load_track(self.replay)
         require(self.replay.start_s < track.duration_s,
@@ -227,7 +227,7 @@ class ScenarioConfig:
     def _check_replay(self) -> None:
         """scenario=replay: the file is read and cleaned now (its refusals name the file, the row and the key),
         and the run must fit inside the track."""
-        from uuvgrukf.sim.track import load_track
+        from uuvgrukf.config.track import load_track
 
         track = load_track(self.replay)
         end = self.replay.start_s + self.duration_s

@@ -1,6 +1,6 @@
 """A recorded track as the leader's plan on the control grid (scenario=replay, issue 21).
 
-The cleaned samples (:mod:`uuvgrukf.sim.track`) are smoothed by a penalised quintic spline: uniform knots every
+The cleaned samples (:mod:`uuvgrukf.config.track`) are smoothed by a penalised quintic spline: uniform knots every
 ``smooth_s / 8`` and the coefficients minimising
 
     sum_i |p_i - f(t_i)|^2 + lambda int |f'''(t)|^2 dt,   lambda = rho h^6,  h = smooth_s / (2 pi),
@@ -36,9 +36,9 @@ from scipy import sparse
 from scipy.interpolate import BSpline
 from scipy.sparse.linalg import splu
 
+from uuvgrukf.config.track import Track, load_track
 from uuvgrukf.errors import UserError
 from uuvgrukf.kernels.plan import EpisodePlan, Schedule
-from uuvgrukf.sim.track import Track, load_track
 
 KNOTS_PER_PERIOD = 8  # knots per smooth_s
 DEGREE = 5
