@@ -83,8 +83,8 @@ estimators: $(STAMP) ## the manoeuvre comparison: residual GRU on mixed families
 	$(BIN)/uuvgrukf train paths.dataset=$(EST_NOISE)/leader.parquet paths.model=$(EST_NOISE)/exact.pt \
 		hydra.run.dir=$(EST_NOISE)/logs/train_exact
 	$(BIN)/uuvgrukf train paths.dataset=$(EST_NOISE)/leader.parquet paths.model=$(EST_NOISE)/noisy.pt \
-		"train.input_noise=[1.0,0.0,0.0,0.0]" hydra.run.dir=$(EST_NOISE)/logs/train_noisy
-	$(BIN)/uuvgrukf evaluate -m paths.model=$(EST_NOISE)/exact.pt,$(EST_NOISE)/noisy.pt "channel.noise=[1.0,0.0,0.0,0.0]" \
+		"train.input_noise=[1.0,0.01,0.05,0.002]" hydra.run.dir=$(EST_NOISE)/logs/train_noisy
+	$(BIN)/uuvgrukf evaluate -m paths.model=$(EST_NOISE)/exact.pt,$(EST_NOISE)/noisy.pt "channel.noise=[1.0,0.01,0.05,0.002]" \
 		evaluate.episodes=$(EST_EPISODES) hydra/launcher=joblib evaluate.progress=false "evaluate.estimators=[kf,gru,gru_kf]" \
 		hydra.sweep.dir=$(EST_NOISE)/sweep
 	$(BIN)/python benchmarks/estimators_table.py $(EST_DIR)/sweep $(EST_DIR)/delayed $(EST_NOISE)/sweep --out $(EST_DIR)/estimators.md
