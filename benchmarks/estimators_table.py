@@ -35,7 +35,9 @@ def row(summary: dict) -> tuple[tuple, dict] | None:
         return None
     ch = summary["channel"]
     kf = comparison["kf"]["estimate_rmse_m"]
-    cells = {"kind": summary["scenario"]["kind"], "link": link_label(ch),
+    model = (summary.get("sweep") or {}).get("values", {}).get("paths.model")
+    label = link_label(ch) + (f" (model {Path(model).stem})" if model else "")
+    cells = {"kind": summary["scenario"]["kind"], "link": label,
              "kf": f"{kf['mean']:.4f} [{kf['ci95'][0]:.4f}, {kf['ci95'][1]:.4f}]"}
     for est in OTHERS:
         d = paired.get(est, {}).get("estimate_rmse_m")
@@ -48,7 +50,7 @@ def row(summary: dict) -> tuple[tuple, dict] | None:
                               for e in ("kf", "gru_kf", "hybrid"))
     kind = summary["scenario"]["kind"]
     key = (KINDS.index(kind) if kind in KINDS else len(KINDS), bool(ch.get("noise")), ch.get("delay_s") or 0.0,
-           ch["kind"] != "bernoulli", ch["loss_rate"])
+           ch["kind"] != "bernoulli", ch["loss_rate"], model or "")
     return key, cells
 
 
