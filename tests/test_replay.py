@@ -16,7 +16,7 @@ import pytest
 from tests.conftest import assert_user_error, helix_leader, run_cli, short_config
 from uuvgrukf.config import EvaluateConfig, GenerateConfig, ScenarioKind, SimBackend, SimConfig
 from uuvgrukf.config.checks import validate
-from uuvgrukf.config.scenario import AngleUnit, JumpPolicy, ReplayConfig, ReplayMode
+from uuvgrukf.config.scenario import AngleUnit, JumpPolicy, ReplayAttitude, ReplayConfig, ReplayMode
 from uuvgrukf.config.track import file_sha256, from_plane, load_track
 from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.base import Ideal
@@ -262,3 +262,17 @@ def test_a_slow_replay_is_out_of_the_gru_s_distribution_and_the_report_shows_the
     section = text[text.index("## A recorded leader"):]
     assert path in section and file_sha256(tmp_path / "slow.csv") in section and "missing_values (dropped)" in section
     assert (report / "figures" / "replay_track.png").is_file() and (report / "tables" / "replay_cleaning.csv").is_file()
+
+
+def test_a_window_past_the_end_and_a_stop_without_heading_are_refused(tmp_path):
+    path = write(spiral_frame(300.0), tmp_path / "s.csv")
+    with pytest.raises(UserError, match=r"scenario\.duration_s \(400 s.*runs past the end of .*s\.csv"):
+        replay_config(path, 400.0)
+    stop = spiral_frame(300.0)
+    stop.loc[stop.t >= 100, ["x", "y"]] = stop.loc[stop.t == 100, ["x", "y"]].to_numpy()  # holds station from 100 s
+    path = write(stop, tmp_path / "stop.csv")
+    with pytest.raises(UserError) as err:
+        plan_of(replay_config(path))
+    assert str(err.value).startswith(path) and "row " in str(err.value) and "scenario.replay.attitude" in str(err.value)
+    plan = plan_of(replay_config(path, attitude=ReplayAttitude.recorded)).plan  # the log's heading instead
+    assert np.abs(plan.eta_dot[0, 1500:, :2]).max() < 0.01  # at rest after the stop's smoothing
