@@ -208,15 +208,24 @@ def test_generate_cuts_windows_inside_the_tracks_that_match_them(tmp_path, mode)
 
 def test_both_loops_agree_on_a_replay(tmp_path):
     pytest.importorskip("numba")
-    from tests.test_backends import assert_equal_runs
-    from uuvgrukf.config import ChannelConfig
+    from tests.test_backends import RECORDED, both, first_difference
+    from uuvgrukf.config import ChannelConfig, ChannelKind
 
     path = write(spiral_frame(200.0, noise=0.1), tmp_path / "s.csv")
-    for mode in (ReplayMode.kinematic, ReplayMode.track):
+    # the acoustic link decides from the positions at each broadcast: the kinematic leader's must be the plan's
+    for mode, channel in ((ReplayMode.kinematic, ChannelConfig(kind=ChannelKind.acoustic)),
+                          (ReplayMode.track, ChannelConfig(loss_rate=0.3))):
         cfg = replay_config(path, 40.0, mode=mode)
         cfg = replace(cfg, evaluate=replace(EvaluateConfig(), episodes=2, estimators=["hold", "kf", "imm"],
-                                            progress=False), channel=ChannelConfig(loss_rate=0.3))
-        assert_equal_runs(cfg)
+                                            progress=False), channel=channel)
+        validate(cfg)
+        fast, ref = both(cfg)
+        assert fast.backend == "numba" and ref.backend == "numpy"
+        problems = [first_difference(n, getattr(fast, n), getattr(ref, n)) for n in RECORDED]
+        problems += [first_difference(f"metrics[{n}]", fast.metrics[n], v) for n, v in ref.metrics.items()]
+        problems += [first_difference(f"link[{n}]", fast.link[n], v) for n, v in (ref.link or {}).items()]
+        problems = [p for p in problems if p]
+        assert not problems, "\n".join(problems)
 
 
 def test_a_kinematic_leader_is_the_recorded_motion_and_a_drawn_one_a_window(tmp_path):

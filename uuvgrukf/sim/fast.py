@@ -299,6 +299,10 @@ class Prepared:
         function the numpy loop calls, :func:`uuvgrukf.sim.medium.decide_frame`), into the mask and the arrival
         steps the kernel reads."""
         m = int(self.inputs.bindex[k])
+        kin = self.sim.kinematic[self.sim.plan_rows]  # a kinematic replay's leader is its plan at t_k (the kernel
+        if kin.any():  # sets it at the top of step k; the link decides from the positions then)
+            self.state.eta[kin, 0] = self.sim.plan_eta[self.sim.plan_rows[kin], k]
+            self.state.eta_dot[kin, 0] = self.sim.plan_dot[self.sim.plan_rows[kin], k]
         decide_frame(self.link, self.medium, m, k, self.est_k.dt, self.state.eta[..., :3], self.inputs.received,
                      self.link_out, self.packets, self.medium_out)
         self.inputs.arrival[:, m, :self.F] = self.packets["arrival"][:, m]
