@@ -20,7 +20,7 @@ from uuvgrukf.config.scenario import AngleUnit, JumpPolicy, ReplayAttitude, Repl
 from uuvgrukf.config.track import file_sha256, from_plane, load_track
 from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.base import Ideal
-from uuvgrukf.sim.params import build_params, initial_state, nominal_episodes
+from uuvgrukf.sim.params import build_params, drawn_episodes, initial_state, nominal_episodes
 from uuvgrukf.sim.replay import fit_for, replay_summary
 from uuvgrukf.sim.rollout import RolloutInputs, rollout
 
@@ -240,7 +240,12 @@ def test_a_kinematic_leader_is_the_recorded_motion_and_a_drawn_one_a_window(tmp_
     np.testing.assert_array_equal(rec.eta[:, :, 0], np.broadcast_to(plan.eta[0], rec.eta[:, :, 0].shape))
     np.testing.assert_array_equal(rec.eta_dot[:, :, 0], np.broadcast_to(plan.eta_dot[0], rec.eta_dot[:, :, 0].shape))
     assert np.linalg.norm(plan.eta[0, 0, :3] - helix_leader(100.0)[:3]) < 0.2  # from scenario.replay.start_s
-    drawn = replace(cfg, evaluate=replace(cfg.evaluate, leader=LeaderMode.drawn))
+    other = write(spiral_frame(300.0, seed=5), tmp_path / "other.csv")  # generate's tracks are not evaluate's
+    drawn = replace(cfg, evaluate=replace(cfg.evaluate, leader=LeaderMode.drawn),
+                    generate=GenerateConfig(families=["replay"], tracks=other))
+    windows = drawn_episodes(drawn, range(3)).plans
+    assert {p.fit.track.path for p in windows} == {path} and len({p.offset_s for p in windows}) == 3
+    assert all(0.0 <= p.offset_s <= 240.0 for p in windows)  # 60-s windows of a 300-s track
     ranges = plan_ranges(drawn)  # the out-of-distribution check's ranges: every drawn window's plan
     assert 1.45 < ranges["speed"][0] <= ranges["speed"][1] < 1.55
     assert 0.027 < ranges["yaw_rate"][0] <= ranges["yaw_rate"][1] < 0.033

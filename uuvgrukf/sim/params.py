@@ -104,7 +104,12 @@ def drawn_episodes(cfg: Config, episodes: range) -> Episodes:
     scenario's, so only the plan differs between episodes."""
     streams = Streams(cfg.seed)
     kind = cfg.scenario.kind.value
-    plans = [drawn_plan(kind, cfg, streams.episode_rng("evaluate-leader", e)) for e in episodes]
+    if kind == "replay":  # windows of the scenario's own track (generate.tracks are generate's, not evaluate's)
+        from uuvgrukf.sim.replay import drawn_window
+
+        plans = [drawn_window(cfg.scenario, streams.episode_rng("evaluate-leader", e)) for e in episodes]
+    else:
+        plans = [drawn_plan(kind, cfg, streams.episode_rng("evaluate-leader", e)) for e in episodes]
     return with_plans(nominal_episodes(cfg, len(episodes)), plans, [kind] * len(plans))
 
 
