@@ -65,7 +65,7 @@ EST_NOISE  := $(EST_DIR)/noise
 # train), chosen from `make learning-curve` (README "How much data the residual predictor needs")
 EST_EPISODES ?= 20
 EST_DURATION ?= 600
-EST_GENERATE ?= 370
+EST_GENERATE ?= 739
 EST_EVAL   := evaluate.leader=drawn evaluate.episodes=$(EST_EPISODES) scenario.duration_s=$(EST_DURATION) \
 	evaluate.chunk_episodes=20 hydra/launcher=joblib evaluate.progress=false
 estimators: $(STAMP) ## the manoeuvre comparison: residual GRU on mixed families; kf, imm, gru_kf, hybrid on every kind x link; noise

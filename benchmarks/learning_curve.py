@@ -65,10 +65,11 @@ def figure(frame, path: Path) -> None:
             g = g.sort_values("episodes")
             ax.plot(g.episodes, g.ratio, marker="o", label=fam, lw=2.2 if fam == "all" else 1.2)
         ax.set_xscale("log", base=2)
+        ax.set_yscale("log")  # the spiral (paper), which the kinematic model predicts exactly, sits far above 1
         ax.axhline(1.0, color="0.5", lw=0.8, ls="--")
         ax.set_title(f"horizon {h:g} s")
         ax.set_xlabel("train episodes")
-    axes[0].set_ylabel("validation RMSE: GRU / kinematic")
+    axes[0].set_ylabel("RMSE GRU / kinematic")
     axes[-1].legend(fontsize=7)
     fig.suptitle("Residual predictor learning curve (same validation episodes for every size)", fontsize=9)
     fig.tight_layout()
