@@ -94,7 +94,8 @@ def _fit(track: Track, smooth_s: float, attitude: str, settings: tuple) -> Track
 def fit_for(rc) -> TrackFit:
     """The fit of the track ``scenario.replay`` names (``rc``: a ReplayConfig)."""
     track = load_track(rc)
-    settings = tuple(sorted((f.name, str(getattr(rc, f.name))) for f in dataclasses.fields(rc)))
+    settings = tuple(sorted((f.name, str(getattr(rc, f.name))) for f in dataclasses.fields(rc)
+                            if f.name not in ("path", "mode", "start_s")))  # what reads, cleans and smooths
     return _fit(track, float(rc.smooth_s), rc.attitude.value, settings)
 
 
