@@ -89,7 +89,7 @@ def test_the_coverage_check_compares_the_plans_evaluate_flies():
 
     from uuvgrukf.config import EvaluateConfig, Features, LeaderMode, ScenarioKind, validate
     from uuvgrukf.predictor.coverage import out_of_distribution
-    from uuvgrukf.stages.evaluate import plan_ranges
+    from uuvgrukf.stages.coverage import plan_ranges
 
     base = short_config(300.0, evaluate=replace(EvaluateConfig(), episodes=4, leader=LeaderMode.drawn))
     yoyo = replace(base, scenario=replace(base.scenario, kind=ScenarioKind.yoyo))

@@ -33,13 +33,12 @@ from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.registry import build_estimator
 from uuvgrukf.kernels import channel
 from uuvgrukf.predictor.card import card_path
-from uuvgrukf.predictor.coverage import out_of_distribution
-from uuvgrukf.predictor.noise import noise_coverage
 from uuvgrukf.progress import progress
 from uuvgrukf.runtime import RunInfo, available_memory_bytes, peak_rss_mb
 from uuvgrukf.schema import OUTPUTS, RUN_KIND, RUN_SCHEMA_VERSION, TAU_COLUMNS, TIMESERIES_COLUMNS
 from uuvgrukf.sim.params import build_params, drawn_episodes, formation_offsets, initial_state, nominal_episodes
 from uuvgrukf.sim.rollout import Record, RolloutInputs, record_bytes, rollout
+from uuvgrukf.stages.coverage import replay_record, training_coverage
 from uuvgrukf.stages.packets import build_link, build_medium, draw_link, draw_medium, link_summary, packet_columns
 from uuvgrukf.state import STATE, expand_groups
 from uuvgrukf.streams import Streams
@@ -163,28 +162,6 @@ def gru_calibration(cfg: Config, predictor) -> dict:
                 "Q_per_horizon": np.asarray(predictor.Q).tolist(), "gains": np.asarray(predictor.gains).tolist()}
     return {"r_gru": [float(v) for v in predictor.r_gru], "r_gru_floor": [float(v) for v in r_gru_floor(cfg)],
             "predictor_design": "next"}
-
-
-def plan_ranges(cfg: Config) -> dict[str, list[float]]:
-    """The ranges of the leader plans this evaluate flies (every episode; drawn or nominal), over every step:
-    what the GRU's training ranges are compared with (:mod:`uuvgrukf.predictor.coverage`)."""
-    from uuvgrukf.predictor.coverage import training_ranges
-
-    E = cfg.evaluate.episodes
-    leaders = drawn_episodes(cfg, range(E)) if cfg.evaluate.leader is LeaderMode.drawn else nominal_episodes(cfg, E)
-    plan = build_params(cfg, leaders, with_followers=False).plan
-    return training_ranges(np.concatenate([plan.eta, plan.eta_dot], -1).reshape(-1, 10))
-
-
-def training_coverage(cfg: Config, predictor) -> list[str]:
-    """Where the scenario lies outside the GRU's training ranges, one line each (logged as warnings)."""
-    if predictor is None or not hasattr(predictor, "ranges"):  # no GRU, or a test double without a card
-        return []
-    lines = out_of_distribution(predictor.ranges, cfg, predictor.features, plan_ranges(cfg))
-    lines += noise_coverage(cfg.channel.noise, getattr(predictor, "input_noise", None))
-    for line in lines:
-        log.warning("warning: out of distribution: %s", line)
-    return lines
 
 
 def backend_for(cfg: Config, estimator) -> str:
@@ -409,6 +386,7 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
         "schema_version": RUN_SCHEMA_VERSION, "kind": RUN_KIND, "version": __version__, "seed": cfg.seed,
         "episodes": ev.episodes, "estimators": names, "steps": cfg.scenario.n_steps, "dt": cfg.scenario.dt,
         "scenario": {"kind": cfg.scenario.kind.value, "leader": ev.leader.value},
+        "replay": replay_record(cfg),
         "channel": to_dict(cfg.channel), "transition": cfg.kalman.transition.value,
         "features": cfg.predictor.features.value, "threads": info.threads, "wall_s": None,
         "backend": backend, "timing": {"rollout_s": rollout_s, "compile_s": compile_s, "wall_s": None},

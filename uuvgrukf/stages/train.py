@@ -118,9 +118,8 @@ def run_train(cfg: Config) -> dict:
     ranges = _ranges(ds, [0] if tr.single_trajectory else train_episodes(ds, tr) + ds.episode_ids("val"))
     r_gru = np.maximum(report.r_gru_raw, expand_groups(cfg.kalman.r_gru_floor))
 
-    dataset = {
-        "path": str(cfg.paths.dataset), "content_hash": ds.content_hash, "schema_version": SCHEMA_VERSION,
-    }
+    dataset = {"path": str(cfg.paths.dataset), "content_hash": ds.content_hash, "schema_version": SCHEMA_VERSION,
+               "tracks": ds.tracks}
     checkpoint = {
         "state_dict": model.state_dict(),
         "predictor": config.to_dict(p),

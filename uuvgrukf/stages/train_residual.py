@@ -85,7 +85,8 @@ def run_train_residual(cfg: Config, ds: LeaderDataset, start: float) -> dict:
     per_family = {str(f): _errors(val[1][val[4] == f], pred[val[4] == f], val[2][val[4] == f],
                                   val[3][val[4] == f], cal.slope) for f in dict.fromkeys(val[4])}
     ranges = training_ranges(np.concatenate([ds.states(e)[1] for e in train_ids + val_ids]))
-    dataset = {"path": str(cfg.paths.dataset), "content_hash": ds.content_hash, "schema_version": SCHEMA_VERSION}
+    dataset = {"path": str(cfg.paths.dataset), "content_hash": ds.content_hash, "schema_version": SCHEMA_VERSION,
+               "tracks": ds.tracks}
     save_checkpoint(cfg.paths.model, {
         "state_dict": model.state_dict(), "predictor": config.to_dict(p), "normaliser": normaliser.to_dict(),
         "R": cal.R.tolist(), "Q": cal.Q.tolist(), "slope": cal.slope.tolist(),
