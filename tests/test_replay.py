@@ -230,7 +230,7 @@ def test_both_loops_agree_on_a_replay(tmp_path):
 
 def test_a_kinematic_leader_is_the_recorded_motion_and_a_drawn_one_a_window(tmp_path):
     from uuvgrukf.config import LeaderMode
-    from uuvgrukf.stages.evaluate import plan_ranges, simulate
+    from uuvgrukf.stages.coverage import plan_ranges, simulate
 
     path = write(spiral_frame(300.0, noise=0.1), tmp_path / "s.csv")
     cfg = replay_config(path, 60.0, mode=ReplayMode.kinematic, start_s=100.0)
@@ -257,7 +257,7 @@ def test_a_slow_replay_is_out_of_the_gru_s_distribution_and_the_report_shows_the
     from uuvgrukf import api
     from uuvgrukf.config import Features
     from uuvgrukf.predictor.coverage import out_of_distribution, training_ranges
-    from uuvgrukf.stages.evaluate import plan_ranges
+    from uuvgrukf.stages.coverage import plan_ranges
 
     t = np.arange(0.0, 200.0 + 1e-9, PERIOD)
     X = helix_leader(t, radius=10.0)  # U = 0.3 m/s
