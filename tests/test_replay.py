@@ -230,7 +230,8 @@ def test_both_loops_agree_on_a_replay(tmp_path):
 
 def test_a_kinematic_leader_is_the_recorded_motion_and_a_drawn_one_a_window(tmp_path):
     from uuvgrukf.config import LeaderMode
-    from uuvgrukf.stages.coverage import plan_ranges, simulate
+    from uuvgrukf.stages.coverage import plan_ranges
+    from uuvgrukf.stages.evaluate import simulate
 
     path = write(spiral_frame(300.0, noise=0.1), tmp_path / "s.csv")
     cfg = replay_config(path, 60.0, mode=ReplayMode.kinematic, start_s=100.0)
