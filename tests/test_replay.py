@@ -6,6 +6,7 @@ Tracks are the paper's spiral (tests.conftest.helix_leader) sampled every 4 s; s
 
 from __future__ import annotations
 
+import json
 import logging
 from dataclasses import replace
 
@@ -272,6 +273,8 @@ def test_a_slow_replay_is_out_of_the_gru_s_distribution_and_the_report_shows_the
     run = api.evaluate(["debug=tiny", "scenario=replay", f"scenario.replay.path={path}", "sim.backend=numpy",
                         "evaluate.episodes=1", "evaluate.estimators=[kf]", "evaluate.progress=false"],
                        run_dir=tmp_path / "run")
+    recorded = json.loads((run / "summary.json").read_text())["replay"]
+    assert recorded["sha256"] == file_sha256(tmp_path / "slow.csv") and recorded["events"]
     report = api.report(run)
     text = (report / "report.md").read_text()
     section = text[text.index("## A recorded leader"):]
