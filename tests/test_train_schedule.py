@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import itertools
+import json
 import math
 from dataclasses import replace
 
@@ -263,3 +264,21 @@ def test_a_checkpoint_without_a_calibrated_gain_loads_under_qr_and_is_refused_na
     np.testing.assert_allclose(new.noise, 0.01)
     assert new.input_noise == [1.0, 0.0, 0.0, 0.0]
     np.testing.assert_allclose(load_predictor(tmp_path / "new.pt", replace(p, gain=GainKind.qr)).gains, 0.8)
+
+
+def test_both_designs_train_on_noisy_histories_and_the_card_says_so(tmp_path, monkeypatch):
+    """train.input_noise through the train stage (in process, the command's code path), for the paper design
+    and the residual one: each card records the noise, and evaluate's check then passes noise up to it."""
+    from uuvgrukf import api
+
+    monkeypatch.chdir(tmp_path)
+    data = f"paths.dataset={tmp_path / 'd.parquet'}"
+    api.generate(["debug=tiny", "sim.backend=numpy", data, f"hydra.run.dir={tmp_path / 'g'}"])
+    noise = [1.0, 0.01, 0.05, 0.002]
+    for design, extra in (("next", []), ("residual", ["predictor=residual"])):
+        model = tmp_path / f"{design}.pt"
+        api.train(["debug=tiny", *extra, data, f"paths.model={model}", "train.input_noise=[1.0,0.01,0.05,0.002]",
+                   f"hydra.run.dir={tmp_path / design}"])
+        card = json.loads(model.with_suffix(".json").read_text())
+        assert card["input_noise"] == noise, design
+        assert card["epochs_run"] == card["kept_epoch"] == 2  # debug=tiny: 2 epochs, no early stop

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 NAMES = ("init", "channel", "noise", "torch", "generate", "shuffle", "families", "evaluate-leader", "train-masks",
-         "plant-mismatch", "link", "medium")
+         "plant-mismatch", "link", "medium", "train-noise")
 
 
 class Streams:
