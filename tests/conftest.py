@@ -49,13 +49,52 @@ def helix_leader(
     )
 
 
-def run_cli(*args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
-    """``uuvgrukf ARGS`` as a user runs it (a fresh process, the console script's entry point)."""
+def run_cli_process(*args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
+    """``uuvgrukf ARGS`` as a user runs it (a fresh process, the console script's entry point): for what only a
+    process shows (the console script, ``--help``, the imports a command makes, signals)."""
     env = {**os.environ, "PYTHONWARNINGS": "ignore", "COLUMNS": "200"}
     return subprocess.run(
         [sys.executable, "-c", "from uuvgrukf.cli import main; main()", *args],
         cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env,
     )
+
+
+def run_cli(*args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
+    """``uuvgrukf ARGS`` in this process, through the command's own code after Typer's parsing: a stage runs
+    :func:`uuvgrukf.tasks.run_stage` (the config, the run directory, the one-line error, the exit status; sweeps
+    too), ``report`` the command's function itself; stdout and stderr captured, in ``cwd``. It saves each call the
+    interpreter start, the imports and the compiled kernel's load of :func:`run_cli_process` (``--help`` goes
+    there)."""
+    import contextlib
+    import io
+
+    if not args or args[0] not in ("generate", "train", "evaluate", "report") or "--help" in args:
+        return run_cli_process(*args, cwd=cwd, timeout=timeout)
+    import typer
+
+    from uuvgrukf import cli
+    from uuvgrukf.tasks import run_stage
+
+    out, err = io.StringIO(), io.StringIO()
+    here = os.getcwd()
+    os.chdir(cwd)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            if args[0] == "report":
+                rest, target = list(args[1:]), None
+                if "--out" in rest:
+                    i = rest.index("--out")
+                    target, rest = Path(rest[i + 1]), rest[:i] + rest[i + 2:]
+                try:
+                    cli.report([Path(a) for a in rest], target)
+                    code = 0
+                except typer.Exit as exc:
+                    code = exc.exit_code
+            else:
+                code = run_stage(args[0], list(args[1:]))
+    finally:
+        os.chdir(here)
+    return subprocess.CompletedProcess(list(args), code, out.getvalue(), err.getvalue())
 
 
 def assert_user_error(proc: subprocess.CompletedProcess, *needles: str) -> None:

@@ -8,19 +8,20 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import assert_user_error, run_cli
+from conftest import assert_user_error, run_cli, run_cli_process
 
 from uuvgrukf.analysis.metrics import FOLLOWER_METRICS, METRICS
 
 
 @pytest.fixture(scope="module")
 def pipeline(tmp_path_factory):
-    """generate -> train -> evaluate (all five estimators) on debug=tiny in a fresh directory."""
+    """generate -> train -> evaluate (all five estimators) on debug=tiny in a fresh directory, each stage as a user
+    runs it (the console script in its own process: the real command line's smoke test)."""
     cwd = tmp_path_factory.mktemp("pipeline")
     for stage in ("generate", "train"):
-        proc = run_cli(stage, "debug=tiny", cwd=cwd)
+        proc = run_cli_process(stage, "debug=tiny", cwd=cwd)
         assert proc.returncode == 0, proc.stderr[-3000:]
-    proc = run_cli("evaluate", "debug=tiny", "hydra.run.dir=run", cwd=cwd)
+    proc = run_cli_process("evaluate", "debug=tiny", "hydra.run.dir=run", cwd=cwd)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return cwd
 
@@ -94,8 +95,8 @@ def test_pipeline_outputs(pipeline):
 
 
 def test_r_gru_floor_is_applied_at_evaluate_time(pipeline):
-    proc = run_cli("evaluate", "debug=tiny", "evaluate.estimators=[gru_kf]", "kalman.r_gru_floor=[1.0,1.0,1.0,1.0]",
-                   "hydra.run.dir=floor", cwd=pipeline)
+    proc = run_cli("evaluate", "debug=tiny", "evaluate.estimators=[gru_kf]",
+                          "kalman.r_gru_floor=[1.0,1.0,1.0,1.0]", "hydra.run.dir=floor", cwd=pipeline)
     assert proc.returncode == 0, proc.stderr[-2000:]
     summary = json.loads((pipeline / "floor" / "summary.json").read_text())
     card = json.loads((pipeline / "data/models/gru.json").read_text())
@@ -149,8 +150,8 @@ def test_bad_config_is_a_one_line_error(pipeline, stage, override, needle):
 def test_unwritable_outputs(pipeline):
     assert_user_error(run_cli("generate", "debug=tiny", "paths.dataset=/proc/nope/leader.parquet", cwd=pipeline),
                       "/proc/nope")
-    assert_user_error(run_cli("evaluate", "debug=tiny", "evaluate.estimators=[ideal]", "hydra.run.dir=/proc/nope/run",
-                              cwd=pipeline), "/proc/nope")
+    assert_user_error(run_cli("evaluate", "debug=tiny", "evaluate.estimators=[ideal]",
+                                     "hydra.run.dir=/proc/nope/run", cwd=pipeline), "/proc/nope")
 
 
 def test_gru_estimator_without_checkpoint_or_with_wrong_features(pipeline):

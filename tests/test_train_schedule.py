@@ -268,7 +268,7 @@ def test_a_checkpoint_without_a_calibrated_gain_loads_under_qr_and_is_refused_na
 
 def test_both_designs_train_on_noisy_histories_and_the_card_says_so(tmp_path, monkeypatch):
     """train.input_noise through the train stage (in process, the command's code path), for the paper design
-    and the residual one: each card records the noise, and evaluate's check then passes noise up to it."""
+    and the residual one: each card records the noise."""
     from uuvgrukf import api
 
     monkeypatch.chdir(tmp_path)
