@@ -9,6 +9,7 @@ provenance). ``check()`` raises :class:`UserError` naming the key; rules across 
 from __future__ import annotations
 
 import enum
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -137,19 +138,73 @@ class PlantConfig:
 
 
 @dataclass(frozen=True)
+class GaussMarkovConfig:
+    """One component of a current that wanders (``current=gauss_markov``, issue 23): the first-order Gauss-Markov
+    process x_dot = -mu (x - mean) + sigma w(t) clipped to [min, max] (UUV Simulator's model), integrated exactly
+    per control step; stationary standard deviation sigma / sqrt(2 mu), correlation time 1 / mu."""
+
+    mean: float = 0.0  # [unit]
+    sigma: float = 0.0  # noise intensity [unit / sqrt(s)] (0: constant at the mean)
+    mu: float = 0.0  # decay rate [1/s] (0: a bounded random walk started at the mean)
+    min: float = 0.0  # bounds [unit]
+    max: float = 0.0
+
+    def check(self, key: str) -> None:
+        require(self.sigma >= 0, f"{key}.sigma must be >= 0 (the process's noise intensity), got {self.sigma}")
+        require(self.mu >= 0, f"{key}.mu must be >= 0 (the process's decay rate, 1 / correlation time), got {self.mu}")
+        require(self.min <= self.max, f"{key}.min ({self.min}) must be <= {key}.max ({self.max})")
+        require(self.min <= self.mean <= self.max,
+                f"{key}.mean ({self.mean}) must lie within [{key}.min, {key}.max] = [{self.min}, {self.max}]")
+
+
+CURRENT_COMPONENTS = ("speed", "direction_deg", "vertical_deg")
+
+
+@dataclass(frozen=True)
 class CurrentConfig:
     enabled: bool = True
-    speed: float = 0.3  # mean current speed V_c [m/s], MATH Eq. 3, §7
+    # V_c [m/s], beta_c and alpha_c [deg] (MATH Eq. 3, §7): each a constant (the paper's) or a Gauss-Markov process
+    # {mean, sigma, mu, min, max} (conf/current/gauss_markov.yaml); any process makes the current a Gauss-Markov one
+    speed: float | GaussMarkovConfig = 0.3  # mean current speed V_c [m/s]
     variation: float = 0.2  # relative slow variation: V_c(t) = speed (1 + variation sin(omega t))
     variation_frequency: float = 0.01  # omega [rad/s]
-    direction_deg: float = 30.0  # horizontal direction beta_c [deg]
-    vertical_deg: float = 0.0  # vertical angle alpha_c [deg]
+    direction_deg: float | GaussMarkovConfig = 30.0  # horizontal direction beta_c [deg]
+    vertical_deg: float | GaussMarkovConfig = 0.0  # vertical angle alpha_c [deg]
     time_constants_s: list[float] = field(default_factory=lambda: [20.0, 5.0, 5.0])  # 1/K_c per axis [s], §2.6
+    # the speed scaled by depth: [[depth_m, factor], ...], depths increasing, linear between them and constant
+    # beyond the ends; each vehicle feels the current at its own depth (null: the same at every depth)
+    profile: list[list[float]] | None = None
+
+    @property
+    def model(self) -> str:
+        """``gauss_markov`` when any component is a process, else ``paper``."""
+        wanders = any(isinstance(getattr(self, c), GaussMarkovConfig) for c in CURRENT_COMPONENTS)
+        return "gauss_markov" if wanders else "paper"
+
+    def mean(self, component: str) -> float:
+        """A component's constant value or its process's mean."""
+        v = getattr(self, component)
+        return v.mean if isinstance(v, GaussMarkovConfig) else float(v)
 
     def check(self) -> None:
         require(len(self.time_constants_s) == 3 and all(x > 0 for x in self.time_constants_s),
                 "current.time_constants_s: expected 3 positive values")
-        require(self.speed >= 0, f"current.speed must be >= 0, got {self.speed}")
+        for c in CURRENT_COMPONENTS:
+            v = getattr(self, c)
+            if isinstance(v, GaussMarkovConfig):
+                v.check(f"current.{c}")
+        if isinstance(self.speed, GaussMarkovConfig):
+            require(self.speed.min >= 0, f"current.speed.min must be >= 0 (a speed), got {self.speed.min}")
+        else:
+            require(self.speed >= 0, f"current.speed must be >= 0, got {self.speed}")
+        if self.profile is not None:
+            p = self.profile
+            require(len(p) >= 1 and all(len(row) == 2 for row in p),
+                    f"current.profile: expected null or a non-empty list of [depth_m, factor] pairs, got {p}")
+            require(all(b[0] > a[0] for a, b in itertools.pairwise(p)),
+                    f"current.profile: the depths must increase strictly, got {[row[0] for row in p]}")
+            require(all(row[1] >= 0 for row in p),
+                    f"current.profile: the factors must be >= 0 (they scale the speed), got {[row[1] for row in p]}")
 
 
 @dataclass(frozen=True)

@@ -45,7 +45,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from uuvgrukf.kernels.current import CurrentParams, current_ned
+from uuvgrukf.kernels.current import CurrentParams, current_ned, current_rate, profile_factor
 
 N_DELTA = 11  # mismatch factors per vehicle: added mass (5), damping (5), restoring (1)
 HOERNER_CD = 1.198  # Hoerner's 2-D cross-flow drag coefficient of a circular section (B / 2T = 0.5)
@@ -292,11 +292,17 @@ def limit(tau_cmd: np.ndarray, tau_prev: np.ndarray, tau_max: np.ndarray | None,
     return tau, (tau != tau_cmd).any(-1)
 
 
-def _current_body(p: CurrentParams, eta: np.ndarray, nu: np.ndarray, t: float):
+def _current_body(p: CurrentParams, eta: np.ndarray, eta_dot: np.ndarray, nu: np.ndarray, t: float):
     """(nu_c, nu_c_dot) linear parts ``(B, N, 3)`` each: nu_c = J1^T V_c^n (MATH Eq. 4) and its rate
-    -omega x nu_c + J1^T dV_c^n/dt for the current V (1 + eps sin(w t)) of MATH Eq. 3."""
+    -omega x nu_c + J1^T dV_c^n/dt for the current of MATH Eq. 3 (V (1 + eps sin(w t)), or a Gauss-Markov
+    current's table). With a depth profile V_c^n = f(z) V(t) at the vehicle, whose rate along the vehicle's path is
+    f dV/dt + f'(z) z_dot V."""
     vc = current_ned(p, t)[:, None]  # (B, 1, 3)
-    rate = (p.variation * p.frequency * math.cos(p.frequency * t)) * p.base[:, None]
+    rate = current_rate(p, t)[:, None]
+    if p.profile is not None:
+        f, df = profile_factor(p.profile, eta[..., 2])  # (B, N)
+        rate = f[..., None] * rate + (df * eta_dot[..., 2])[..., None] * vc
+        vc = f[..., None] * vc
     th, ps = eta[..., 3], eta[..., 4]
     c = _rotate_back(th, ps, vc[..., 0], vc[..., 1], vc[..., 2])
     dc = _rotate_back(th, ps, rate[..., 0], rate[..., 1], rate[..., 2])
@@ -310,7 +316,7 @@ def acceleration(p: HydroParams, eta: np.ndarray, eta_dot: np.ndarray, tau: np.n
     nu = to_body(eta, eta_dot)
     nu_r, nu_c_dot = nu, None
     if p.current is not None:
-        nu_c, nu_c_dot = _current_body(p.current, eta, nu, t)
+        nu_c, nu_c_dot = _current_body(p.current, eta, eta_dot, nu, t)
         nu_r = nu.copy()
         nu_r[..., :3] -= nu_c
     nu_dot = (tau - hydro_forces(p.true, eta, nu_r)) / p.true.mass

@@ -43,8 +43,8 @@ Sim = namedtuple("Sim", "dt T N F first_after tol age_edges band last_change per
                         "plan_ddot offsets metrics kinematic")
 Ctrl = namedtuple("Ctrl", "c1 k h beta phi sw centres width gamma sigma dt rbf compensate")
 PlantK = namedtuple("PlantK", "mode substeps damping frequency lumped has_current cur_var cur_freq hold_tau munk "
-                              "nom_rest nom_nw has_tau_max has_rate")
-PlantA = namedtuple("PlantA", "pv phase cur_base tv ts")  # pv rows: kernels_nb.SIN ... CUR_GAINS
+                              "nom_rest nom_nw has_tau_max has_rate cur_table cur_dt has_profile")
+PlantA = namedtuple("PlantA", "pv phase cur_base tv ts cur_tab cur_rows prof")  # pv rows: kernels_nb.SIN ... CUR_GAINS
 EstK = namedtuple("EstK", "dt coast L slot H fill_s fill_steps n_modes compensate")
 # cx .. cint: two saved copies of each follower's chain state (0: after the newest fused stamp, 1: the snapshot at
 # the last broadcast; kernels_nb.chain_copy); done, stamp_k, c_ok, c_slot: the delivery layer's bookkeeping
@@ -112,6 +112,8 @@ class Prepared:
         if current is not None:
             pv[nb.CUR_GAINS, :3] = current.gains
         base = _c(current.base) if current is not None else _empty(B, 3)
+        table = None if current is None else current.table
+        profile = None if current is None else current.profile
         tv, ts = _empty(B, N, 3, 5), _empty(B, N, 2)
         if hydro is not None:
             nom, tru = hydro.nominal, hydro.true
@@ -131,8 +133,13 @@ class Prepared:
             bool(hydro.hold_tau) if hydro is not None else True, bool(hydro.nominal.munk) if hydro else False,
             float(hydro.nominal.restoring) if hydro else 0.0, float(hydro.nominal.net_weight) if hydro else 0.0,
             bool(hydro is not None and hydro.tau_max is not None),
-            bool(hydro is not None and hydro.tau_rate_max is not None))
-        self.plant_a = PlantA(pv, _c(pl.phase), base, tv, ts)
+            bool(hydro is not None and hydro.tau_rate_max is not None),
+            table is not None, float(current.dt) if table is not None else 1.0, profile is not None)
+        # a Gauss-Markov current's table and the row each batch row reads; the depth profile (2, P)
+        self.plant_a = PlantA(pv, _c(pl.phase), base, tv, ts,
+                              _c(table) if table is not None else _empty(1, 2, 3),
+                              _c(current.rows, np.int64) if table is not None else np.zeros(B, np.int64),
+                              _c(profile) if profile is not None else _empty(2, 1))
         plan = params.plan
         if stream is not None:
             after = np.arange(T) * dt >= stream.t0_s - 1e-9

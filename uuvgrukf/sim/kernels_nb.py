@@ -282,9 +282,42 @@ def follower_desired(X, off, acc, d_eta, d_dot, d_ddot):
 
 
 @njit(inline="always", **JIT)
-def current_disturbance(fac, base, gains, th, ps, out):
-    """``current.disturbance`` for one vehicle with V_c^n = fac * base: d = [J1 K_c J1^T V_c^n; 0; 0]."""
-    vx, vy, vz = fac * base[0], fac * base[1], fac * base[2]
+def current_vec(K, base, tab, cr, t):
+    """``current.current_ned`` and ``current.current_rate`` of one row at time t: (V_c^n, dV_c^n/dt), six scalars.
+    The paper's V (1 + eps sin(omega t)) [...] (MATH Eq. 3, ``base`` = V [...]), or row ``cr`` of a Gauss-Markov
+    current's table ``tab (R, T + 1, 3)``, linear between its steps."""
+    if K.cur_table:
+        s = t / K.cur_dt
+        k = min(max(int(math.floor(s)), 0), tab.shape[1] - 2)  # noqa: RUF046 (numba types floor as float)
+        w = s - k
+        d0 = tab[cr, k + 1, 0] - tab[cr, k, 0]
+        d1 = tab[cr, k + 1, 1] - tab[cr, k, 1]
+        d2 = tab[cr, k + 1, 2] - tab[cr, k, 2]
+        return (tab[cr, k, 0] + w * d0, tab[cr, k, 1] + w * d1, tab[cr, k, 2] + w * d2, d0 / K.cur_dt,
+                d1 / K.cur_dt, d2 / K.cur_dt)
+    fac = 1.0 + K.cur_var * math.sin(K.cur_freq * t)
+    rate = K.cur_var * K.cur_freq * math.cos(K.cur_freq * t)
+    return fac * base[0], fac * base[1], fac * base[2], rate * base[0], rate * base[1], rate * base[2]
+
+
+@njit(inline="always", **JIT)
+def profile_at(prof, z):
+    """``current.profile_factor`` at depth z: (f(z), df/dz) of the profile ``prof (2, P)`` (depths, factors)."""
+    n = prof.shape[1]
+    if n == 1 or z <= prof[0, 0]:
+        return prof[1, 0], 0.0
+    if z >= prof[0, n - 1]:
+        return prof[1, n - 1], 0.0
+    j = 0
+    while prof[0, j + 1] <= z:
+        j += 1
+    slope = (prof[1, j + 1] - prof[1, j]) / (prof[0, j + 1] - prof[0, j])
+    return prof[1, j] + slope * (z - prof[0, j]), slope
+
+
+@njit(inline="always", **JIT)
+def current_disturbance(vx, vy, vz, gains, th, ps, out):
+    """``current.disturbance`` for one vehicle in the current V_c^n = (vx, vy, vz): d = [J1 K_c J1^T V_c^n; 0; 0]."""
     ct, st, cp, sp = math.cos(th), math.sin(th), math.cos(ps), math.sin(ps)
     a = cp * vx + sp * vy
     vb = cp * vy - sp * vx
@@ -336,8 +369,9 @@ def control(C, W, eta, ed, des, dk, has_dk, u, i):
 # ---------------------------------------------------------------- plants (kernels/plant.py, kernels/hydro.py)
 # Plant parameters: ``K`` the scalars (namedtuple ``PlantK``); ``pv (8, 5)`` the per-DOF vectors (rows SIN, COS,
 # NOM_MASS, NOM_LIN, NOM_QUAD, TAU_MAX, RATE_MAX, CUR_GAINS); per row the uncertainty phase and the mean current
-# (3,); per vehicle the true model ``tv (3, 5)`` (mass, linear, quadratic damping) and ``ts (2,)`` (restoring,
-# net weight).
+# (3,), or the row ``cr`` of a Gauss-Markov current's table ``tab (R, T + 1, 3)``; the depth profile ``prof (2, P)``
+# (depths, factors; ``K.has_profile``); per vehicle the true model ``tv (3, 5)`` (mass, linear, quadratic damping)
+# and ``ts (2,)`` (restoring, net weight).
 SIN, COS, NOM_MASS, NOM_LIN, NOM_QUAD, TAU_MAX, RATE_MAX, CUR_GAINS = range(8)
 FADE = 3.0  # ``hydro.FADE``: exp(-FADE U) fades the linear damping of surge, sway and yaw
 
@@ -458,8 +492,9 @@ def thrust(K, pv, eta, ed, u, prev, dt, out, w):
 
 
 @njit(**JIT)
-def hydro_accel(K, pv, phase, base, tv, ts, eta, ed, tau, t, out, w):
-    """``hydro.acceleration`` on the TRUE model (plus the lumped Delta of MATH S2 when configured)."""
+def hydro_accel(K, pv, phase, base, tab, cr, prof, tv, ts, eta, ed, tau, t, out, w):
+    """``hydro.acceleration`` on the TRUE model (plus the lumped Delta of MATH S2 when configured); the current's
+    rate with a profile is f dV/dt + f'(z) z_dot V (``hydro._current_body``)."""
     th, ps = eta[3], eta[4]
     ct, st, cp, sp = math.cos(th), math.sin(th), math.cos(ps), math.sin(ps)
     tt = math.tan(th)
@@ -469,10 +504,12 @@ def hydro_accel(K, pv, phase, base, tv, ts, eta, ed, tau, t, out, w):
         nur[j] = nu[j]
     dc0 = dc1 = dc2 = 0.0
     if K.has_current:
-        fac = 1.0 + K.cur_var * math.sin(K.cur_freq * t)
-        rate = K.cur_var * K.cur_freq * math.cos(K.cur_freq * t)
-        vx, vy, vz = fac * base[0], fac * base[1], fac * base[2]
-        rx, ry, rz = rate * base[0], rate * base[1], rate * base[2]
+        vx, vy, vz, rx, ry, rz = current_vec(K, base, tab, cr, t)
+        if K.has_profile:
+            g, dg = profile_at(prof, eta[2])
+            gz = dg * ed[2]
+            rx, ry, rz = g * rx + gz * vx, g * ry + gz * vy, g * rz + gz * vz
+            vx, vy, vz = g * vx, g * vy, g * vz
         a, bb = cp * vx + sp * vy, cp * vy - sp * vx
         c0, c1, c2 = ct * a - st * vz, bb, st * a + ct * vz
         a, bb = cp * rx + sp * ry, cp * ry - sp * rx
@@ -503,33 +540,39 @@ def hydro_accel(K, pv, phase, base, tv, ts, eta, ed, tau, t, out, w):
 
 
 @njit(**JIT)
-def stage_accel(K, pv, phase, base, tv, ts, eta, ed, u, tau, t, dt, out, w, tau_i):
+def stage_accel(K, pv, phase, base, tab, cr, prof, tv, ts, eta, ed, u, tau, t, dt, out, w, tau_i):
     """One RK4 stage's acceleration of a vehicle in mode NL, with tau held or the law re-evaluated."""
     if K.hold_tau:
-        hydro_accel(K, pv, phase, base, tv, ts, eta, ed, tau, t, out, w)
+        hydro_accel(K, pv, phase, base, tab, cr, prof, tv, ts, eta, ed, tau, t, out, w)
         return False
     sat = thrust(K, pv, eta, ed, u, tau, dt, tau_i, w)
-    hydro_accel(K, pv, phase, base, tv, ts, eta, ed, tau_i, t, out, w)
+    hydro_accel(K, pv, phase, base, tab, cr, prof, tv, ts, eta, ed, tau_i, t, out, w)
     return sat
 
 
 @njit(**JIT)
-def fl_terms(K, phase, t):
+def fl_terms(K, phase, base, tab, cr, t):
     """The parts of ``plant.acceleration`` (mode FL) that every vehicle of a row shares at time t:
-    sin and cos of the slow term's argument (MATH S2) and the current's factor 1 + eps sin(omega t) (Eq. 3)."""
+    sin and cos of the slow term's argument (MATH S2) and the current V_c^n(t) (Eq. 3, before any profile)."""
     arg = K.frequency * t + phase
-    fac = 1.0 + K.cur_var * math.sin(K.cur_freq * t) if K.has_current else 1.0
-    return math.sin(arg), math.cos(arg), fac
+    vx = vy = vz = 0.0
+    if K.has_current:
+        vx, vy, vz, _, _, _ = current_vec(K, base, tab, cr, t)
+    return math.sin(arg), math.cos(arg), vx, vy, vz
 
 
 @njit(**JIT)
-def fl_accel_rows(K, pv, sa, ca, fac, base, u, i, rk, ie, iv, io):
+def fl_accel_rows(K, pv, sa, ca, cx, cy, cz, prof, u, i, rk, ie, iv, io):
     """``plant.acceleration`` (mode FL) of vehicle i into ``rk[i, io]`` for the stage state (rk[i, ie],
-    rk[i, iv]): u_lin + Delta(v, t) + d(eta, t), indexing one scratch array (no views in the hot loop)."""
+    rk[i, iv]): u_lin + Delta(v, t) + d(eta, t) in the current (cx, cy, cz) (times the profile's factor at the
+    stage's depth), indexing one scratch array (no views in the hot loop)."""
     for j in range(5):
         rk[i, io, j] = u[i, j] + ((sa * pv[SIN, j] + ca * pv[COS, j]) - K.damping * rk[i, iv, j])
     if K.has_current:
-        vx, vy, vz = fac * base[0], fac * base[1], fac * base[2]
+        vx, vy, vz = cx, cy, cz
+        if K.has_profile:
+            g = profile_at(prof, rk[i, ie, 2])[0]
+            vx, vy, vz = g * cx, g * cy, g * cz
         th, ps = rk[i, ie, 3], rk[i, ie, 4]
         ct, st, cp, sp = math.cos(th), math.sin(th), math.cos(ps), math.sin(ps)
         a = cp * vx + sp * vy
@@ -544,7 +587,7 @@ def fl_accel_rows(K, pv, sa, ca, fac, base, u, i, rk, ie, iv, io):
 
 
 @njit(**JIT)
-def fl_advance(K, pv, phase, base, eta, ed, u, N, t, dt, rk):
+def fl_advance(K, pv, phase, base, tab, cr, prof, eta, ed, u, N, t, dt, rk):
     """``plant.plant_step`` for every vehicle of a row: RK4 sub-steps of one control period, in place on
     (eta, ed) ``(N, 5)``. Stage by stage over the vehicles, so the shared terms are computed once per stage.
     Rows of ``rk (N, 10, 5)``: 0 k1v, 1 k2x, 2 k2v, 3 k3x, 4 k3v, 5 k4x, 6 k4v, 7 stage eta, 8 eta, 9 eta_dot."""
@@ -556,26 +599,26 @@ def fl_advance(K, pv, phase, base, eta, ed, u, N, t, dt, rk):
             rk[i, 9, j] = ed[i, j]
     for s in range(n):
         ti = t + s * h
-        sa, ca, fac = fl_terms(K, phase, ti)
+        sa, ca, cx, cy, cz = fl_terms(K, phase, base, tab, cr, ti)
         for i in range(N):
-            fl_accel_rows(K, pv, sa, ca, fac, base, u, i, rk, 8, 9, 0)
+            fl_accel_rows(K, pv, sa, ca, cx, cy, cz, prof, u, i, rk, 8, 9, 0)
             for j in range(5):
                 rk[i, 1, j] = rk[i, 9, j] + 0.5 * h * rk[i, 0, j]
                 rk[i, 7, j] = rk[i, 8, j] + 0.5 * h * rk[i, 9, j]
-        sa, ca, fac = fl_terms(K, phase, ti + 0.5 * h)
+        sa, ca, cx, cy, cz = fl_terms(K, phase, base, tab, cr, ti + 0.5 * h)
         for i in range(N):
-            fl_accel_rows(K, pv, sa, ca, fac, base, u, i, rk, 7, 1, 2)
+            fl_accel_rows(K, pv, sa, ca, cx, cy, cz, prof, u, i, rk, 7, 1, 2)
             for j in range(5):
                 rk[i, 3, j] = rk[i, 9, j] + 0.5 * h * rk[i, 2, j]
                 rk[i, 7, j] = rk[i, 8, j] + 0.5 * h * rk[i, 1, j]
         for i in range(N):
-            fl_accel_rows(K, pv, sa, ca, fac, base, u, i, rk, 7, 3, 4)
+            fl_accel_rows(K, pv, sa, ca, cx, cy, cz, prof, u, i, rk, 7, 3, 4)
             for j in range(5):
                 rk[i, 5, j] = rk[i, 9, j] + h * rk[i, 4, j]
                 rk[i, 7, j] = rk[i, 8, j] + h * rk[i, 3, j]
-        sa, ca, fac = fl_terms(K, phase, ti + h)
+        sa, ca, cx, cy, cz = fl_terms(K, phase, base, tab, cr, ti + h)
         for i in range(N):
-            fl_accel_rows(K, pv, sa, ca, fac, base, u, i, rk, 7, 5, 6)
+            fl_accel_rows(K, pv, sa, ca, cx, cy, cz, prof, u, i, rk, 7, 5, 6)
             for j in range(5):
                 e_new = rk[i, 8, j] + (h / 6.0) * (rk[i, 9, j] + 2.0 * rk[i, 1, j] + 2.0 * rk[i, 3, j] + rk[i, 5, j])
                 rk[i, 9, j] = rk[i, 9, j] + (h / 6.0) * (rk[i, 0, j] + 2.0 * rk[i, 2, j] + 2.0 * rk[i, 4, j]
@@ -588,7 +631,7 @@ def fl_advance(K, pv, phase, base, eta, ed, u, N, t, dt, rk):
 
 
 @njit(**JIT)
-def advance(K, pv, phase, base, tv, ts, eta, ed, u, tau, t, dt, w, rk):
+def advance(K, pv, phase, base, tab, cr, prof, tv, ts, eta, ed, u, tau, t, dt, w, rk):
     """``hydro.hydro_step`` (mode NL): RK4 sub-steps of one control period, in place on (eta, ed);
     returns whether a re-evaluated stage was limited."""
     n = K.substeps
@@ -597,19 +640,19 @@ def advance(K, pv, phase, base, tv, ts, eta, ed, u, tau, t, dt, w, rk):
     sat = False
     for s in range(n):
         ti = t + s * h
-        sat |= stage_accel(K, pv, phase, base, tv, ts, eta, ed, u, tau, ti, dt, k1v, w, tau_i)
+        sat |= stage_accel(K, pv, phase, base, tab, cr, prof, tv, ts, eta, ed, u, tau, ti, dt, k1v, w, tau_i)
         for j in range(5):
             k2x[j] = ed[j] + 0.5 * h * k1v[j]
             st[j] = eta[j] + 0.5 * h * ed[j]
-        sat |= stage_accel(K, pv, phase, base, tv, ts, st, k2x, u, tau, ti + 0.5 * h, dt, k2v, w, tau_i)
+        sat |= stage_accel(K, pv, phase, base, tab, cr, prof, tv, ts, st, k2x, u, tau, ti + 0.5 * h, dt, k2v, w, tau_i)
         for j in range(5):
             k3x[j] = ed[j] + 0.5 * h * k2v[j]
             st[j] = eta[j] + 0.5 * h * k2x[j]
-        sat |= stage_accel(K, pv, phase, base, tv, ts, st, k3x, u, tau, ti + 0.5 * h, dt, k3v, w, tau_i)
+        sat |= stage_accel(K, pv, phase, base, tab, cr, prof, tv, ts, st, k3x, u, tau, ti + 0.5 * h, dt, k3v, w, tau_i)
         for j in range(5):
             k4x[j] = ed[j] + h * k3v[j]
             st[j] = eta[j] + h * k3x[j]
-        sat |= stage_accel(K, pv, phase, base, tv, ts, st, k4x, u, tau, ti + h, dt, k4v, w, tau_i)
+        sat |= stage_accel(K, pv, phase, base, tab, cr, prof, tv, ts, st, k4x, u, tau, ti + h, dt, k4v, w, tau_i)
         for j in range(5):
             e_new = eta[j] + (h / 6.0) * (ed[j] + 2.0 * k2x[j] + 2.0 * k3x[j] + k4x[j])
             ed[j] = ed[j] + (h / 6.0) * (k1v[j] + 2.0 * k2v[j] + 2.0 * k3v[j] + k4v[j])
@@ -924,6 +967,7 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
     fused_at = np.zeros(Fm, np.int64)
     gru_z, gru_need = IN.gru_z[b].copy(), IN.gru_need[b].copy()
     phase_b, base, tv, ts = PA.phase[b], PA.cur_base[b].copy(), PA.tv[b].copy(), PA.ts[b].copy()
+    tab, cr, prof = PA.cur_tab, PA.cur_rows[b], PA.prof.copy()  # the current's table (shared, read only), profile
     # row-local copies of the small shared parameter arrays: views of shared arrays inside the loop would touch
     # their reference counts from every thread at once
     pv = PA.pv.copy()
@@ -1055,9 +1099,13 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
             follower_desired(xhat[f], off, acc5, des[0, f + 1], des[1, f + 1], des[2, f + 1])
             follower_desired(leader, off, acc5, tru[0, f], tru[1, f], tru[2, f])
         if has_dk:
-            fac = 1.0 + PK.cur_var * math.sin(PK.cur_freq * t)
+            wx, wy, wz, _, _, _ = current_vec(PK, base, tab, cr, t)
             for i in range(N):
-                current_disturbance(fac, base, pv[CUR_GAINS], eta[i, 3], eta[i, 4], dk[i])
+                if PK.has_profile:
+                    g = profile_at(prof, eta[i, 2])[0]
+                    current_disturbance(g * wx, g * wy, g * wz, pv[CUR_GAINS], eta[i, 3], eta[i, 4], dk[i])
+                else:
+                    current_disturbance(wx, wy, wz, pv[CUR_GAINS], eta[i, 3], eta[i, 4], dk[i])
         for i in range(N):
             control(C, W, eta, ed, des, dk, has_dk, u, i)
             for j in range(5):
@@ -1114,7 +1162,7 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
         step = k + 1 < S.T
         if PK.mode == 0:  # mode FL: u_lin applied exactly, nothing saturates
             if step:
-                fl_advance(PK, pv, phase_b, base, eta, ed, u, N, t, dt, rk3)
+                fl_advance(PK, pv, phase_b, base, tab, cr, prof, eta, ed, u, N, t, dt, rk3)
             if r >= 0:
                 for i in range(N):
                     r_sat[r, k, i] = False
@@ -1126,7 +1174,8 @@ def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
             for j in range(5):
                 tau_s[i, j] = tau[j]
             if step:
-                sat |= advance(PK, pv, phase_b, base, tv[i], ts[i], eta[i], ed[i], u[i], tau_s[i], t, dt, hw, rk)
+                sat |= advance(PK, pv, phase_b, base, tab, cr, prof, tv[i], ts[i], eta[i], ed[i], u[i], tau_s[i], t, dt,
+                               hw, rk)
             if S.metrics and sat:
                 sat_n[b, i] += 1
             if r >= 0:

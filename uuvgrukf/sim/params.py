@@ -9,9 +9,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from uuvgrukf.config import Config, FormationConfig, ScenarioKind
-from uuvgrukf.config.groups import PlantKind, ThrustHold
+from uuvgrukf.config.groups import CURRENT_COMPONENTS, GaussMarkovConfig, PlantKind, ThrustHold
 from uuvgrukf.kernels.controller import ControllerParams
-from uuvgrukf.kernels.current import make_current
+from uuvgrukf.kernels.current import gauss_markov, make_current, vector_table
 from uuvgrukf.kernels.formation import triangle_offsets
 from uuvgrukf.kernels.hydro import N_DELTA, HydroParams, mismatched, remus100
 from uuvgrukf.kernels.kinematics import body_to_ned
@@ -119,8 +119,8 @@ def nominal_episodes(cfg: Config, n: int = 1) -> Episodes:
     one = {
         "radius": s.radius, "yaw_rate": s.yaw_rate, "dive_rate": s.dive_rate,
         "x0": s.start[0], "y0": s.start[1], "z0": s.start[2], "psi0": s.start[3],
-        "current_speed": cfg.current.speed if cfg.current.enabled else 0.0,
-        "current_direction": math.radians(cfg.current.direction_deg), "plant_phase": cfg.plant.phase,
+        "current_speed": cfg.current.mean("speed") if cfg.current.enabled else 0.0,
+        "current_direction": math.radians(cfg.current.mean("direction_deg")), "plant_phase": cfg.plant.phase,
     }
     arrays = {k: np.full(n, float(v)) for k, v in one.items()}
     if s.kind is ScenarioKind.spiral:
@@ -176,11 +176,65 @@ def hydro_params(cfg: Config, delta: np.ndarray, current) -> HydroParams:
     )
 
 
+CURRENT_STREAM = 0x63757272  # the spawn key of the current's per-episode streams ("curr"), beside Streams' own
+
+
+def current_rng(seed: int, episode: int) -> np.random.Generator:
+    """Episode e's stream of Gauss-Markov draws: a child of the root seed with its own spawn key, so it depends on
+    the seed and the episode number only (a chunk draws what one batch would) and no other stream changes it
+    (:class:`uuvgrukf.streams.Streams` spawns children 0 .. len(NAMES) - 1 of the same root)."""
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed), spawn_key=(CURRENT_STREAM,
+                                                                                           int(episode)))))
+
+
+def current_processes(cfg: Config, episodes: Episodes, episode_ids: Sequence[int]) -> np.ndarray:
+    """The Gauss-Markov current of each episode on the control grid and one step beyond, ``(E, T + 1, 3)``:
+    speed [m/s], direction and vertical angle [rad] (:func:`uuvgrukf.kernels.current.gauss_markov`), episode e's
+    from :func:`current_rng` (3 (T + 1) normals, whatever is constant). Each episode's speed and direction
+    processes have the episode's own means (``current_speed``, ``current_direction``: generate's draws, else the
+    configured means); the direction's bounds move with its mean, the speed's stay where they are configured.
+    A constant component is the episode's value at every step."""
+    cur, s = cfg.current, cfg.scenario
+    E, T = episodes.size, s.n_steps
+    xi = np.stack([current_rng(cfg.seed, e).standard_normal((T + 1, 3)) for e in episode_ids])
+    means = np.stack([episodes.current_speed, np.degrees(episodes.current_direction),
+                      np.full(E, cur.mean("vertical_deg"))], -1)  # (E, 3) in the configured units
+    sigma, mu, low, high = np.zeros(3), np.zeros(3), means.copy(), means.copy()
+    for j, c in enumerate(CURRENT_COMPONENTS):
+        v = getattr(cur, c)
+        if isinstance(v, GaussMarkovConfig):
+            shift = means[:, j] - v.mean if c == "direction_deg" else 0.0
+            sigma[j], mu[j], low[:, j], high[:, j] = v.sigma, v.mu, v.min + shift, v.max + shift
+    x = gauss_markov(xi, means, sigma, mu, low, high, s.dt)
+    x[..., 1:] = np.radians(x[..., 1:])
+    return x
+
+
+def build_current(cfg: Config, episodes: Episodes, episode_ids: Sequence[int], n_episodes: int, repeat: int):
+    """The current of every batch row (row ``s * E + e`` is episode e): the paper's (MATH Eq. 3), or a
+    Gauss-Markov one tabulated per episode (:func:`current_processes`); with ``current.profile`` if set."""
+    cur = cfg.current
+    tiled = episodes.tile(repeat) if repeat != 1 else episodes
+    profile = None if cur.profile is None else np.asarray(cur.profile, float).T  # (2, P)
+    extra = {}
+    if cur.model == "gauss_markov":
+        comps = current_processes(cfg, episodes, episode_ids)
+        extra = {"table": vector_table(comps, cfg.scenario.dt, cur.variation, cur.variation_frequency),
+                 "rows": np.tile(np.arange(n_episodes), repeat), "dt": cfg.scenario.dt, "components": comps}
+    return make_current(
+        speed=tiled.current_speed, direction=tiled.current_direction,
+        vertical=np.full(tiled.size, math.radians(cur.mean("vertical_deg"))),
+        variation=cur.variation, frequency=cur.variation_frequency,
+        gains=1.0 / np.asarray(cur.time_constants_s, dtype=float), profile=profile, **extra,
+    )
+
+
 def build_params(cfg: Config, episodes: Episodes, with_followers: bool = True, repeat: int = 1,
                  episode_ids: Sequence[int] | None = None) -> SimParams:
     """Everything the rollout needs for ``repeat`` copies of ``episodes`` (row ``s * E + e`` is episode e):
     the plans are computed once per episode, the per-row parameters tiled. ``episode_ids``: the episode numbers
-    of ``episodes`` (default 0 .. E-1), which pick each episode's own mismatch draw under ``plant=hydro``."""
+    of ``episodes`` (default 0 .. E-1), which pick each episode's own mismatch draw under ``plant=hydro`` and its
+    own Gauss-Markov current."""
     c, cur, pl, s = cfg.controller, cfg.current, cfg.plant, cfg.scenario
     n_episodes = episodes.size
     plans = episodes.plan_list()
@@ -192,25 +246,18 @@ def build_params(cfg: Config, episodes: Episodes, with_followers: bool = True, r
     grid = plan_grid([plans[i] for i in distinct], np.arange(s.n_steps) * s.dt, s.pitch_on_path)
     rows = np.tile(np.array([index[first[k]] for k in keys], dtype=np.int64), repeat)
     speed = np.tile(np.array([p.speed for p in plans]), repeat)
-    episodes = episodes.tile(repeat) if repeat != 1 else episodes
-    current = None
-    if cur.enabled:
-        current = make_current(
-            speed=episodes.current_speed, direction=episodes.current_direction,
-            vertical=np.full(episodes.size, math.radians(cur.vertical_deg)),
-            variation=cur.variation, frequency=cur.variation_frequency,
-            gains=1.0 / np.asarray(cur.time_constants_s, dtype=float),
-        )
+    tiled = episodes.tile(repeat) if repeat != 1 else episodes
+    ids = range(n_episodes) if episode_ids is None else episode_ids
+    current = build_current(cfg, episodes, ids, n_episodes, repeat) if cur.enabled else None
     offsets = formation_offsets(cfg.formation) if with_followers else np.zeros((0, 3))
     hydro = None
     if pl.kind is PlantKind.hydro:
-        ids = range(n_episodes) if episode_ids is None else episode_ids
         delta = np.tile(mismatch_draw(cfg, ids, 1 + offsets.shape[0]), (repeat, 1, 1))
         hydro = hydro_params(cfg, delta, current)
     plant = PlantParams(
         damping=pl.damping, amplitude=pl.amplitude, frequency=pl.frequency,
         sin_weights=np.asarray(pl.sin_weights, float), cos_weights=np.asarray(pl.cos_weights, float),
-        phase=episodes.plant_phase, current=None if hydro is not None else current, substeps=pl.substeps,
+        phase=tiled.plant_phase, current=None if hydro is not None else current, substeps=pl.substeps,
         hydro=hydro,
     )
     controller = ControllerParams(
