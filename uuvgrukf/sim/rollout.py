@@ -21,7 +21,7 @@ from uuvgrukf.analysis.stream import update as update_accumulators
 from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.base import Estimator
 from uuvgrukf.kernels.controller import control_step
-from uuvgrukf.kernels.current import disturbance
+from uuvgrukf.kernels.current import at_vehicles, disturbance
 from uuvgrukf.kernels.formation import follower_desired
 from uuvgrukf.kernels.hydro import linearising_tau
 from uuvgrukf.kernels.plant import advance
@@ -85,17 +85,20 @@ class Record:
     packets: dict[str, np.ndarray] | None = None
     backend: str = "numpy"
     compile_s: float = 0.0  # numba: the first call's compile or cache-load time
+    # (R, T, N, 3) the current V_c^n each vehicle felt at t_k, at its own depth (north, east, down [m/s]); zero
+    # without a current (uuvgrukf.kernels.current.at_vehicles)
+    current: np.ndarray | None = None
 
 
 BACKENDS = ("numba", "numpy")
 
 
 def record_bytes(batch: int, steps: int, vehicles: int) -> int:
-    """Bytes of the :class:`Record` of ``batch`` saved rows: six ``(R, T, N, 5)`` and one ``(R, T, F, 10)``
-    float64 arrays, the ``(R, T, F)`` received and ``(R, T, N)`` saturated masks, the two ``(R, T)`` commands,
-    and the plan grid (at most one ``(T, 17)`` block per row)."""
+    """Bytes of the :class:`Record` of ``batch`` saved rows: six ``(R, T, N, 5)``, one ``(R, T, N, 3)`` (the
+    current) and one ``(R, T, F, 10)`` float64 arrays, the ``(R, T, F)`` received and ``(R, T, N)`` saturated
+    masks, the two ``(R, T)`` commands, and the plan grid (at most one ``(T, 17)`` block per row)."""
     F = vehicles - 1
-    return batch * steps * (6 * vehicles * 5 * 8 + F * 10 * 8 + F + vehicles + 2 * 8 + 17 * 8)
+    return batch * steps * (6 * vehicles * 5 * 8 + vehicles * 3 * 8 + F * 10 * 8 + F + vehicles + 2 * 8 + 17 * 8)
 
 
 def rollout(
@@ -168,12 +171,15 @@ def rollout(
         medium_out = {k: v for k, v in medium_out.items() if not k.startswith("_")}
     packets["fused"] = rx & fused_slots(packets["arrival"], T)
     plan_rows = params.plan_rows[rows]
+    current = params.plant.current if params.plant.hydro is None else params.plant.hydro.current
+    felt = (np.zeros((*rec["eta"].shape[:3], 3)) if current is None
+            else at_vehicles(current, rows, rec["eta"][..., 2], params.dt))
     return Record(
         t=np.arange(T) * params.dt, broadcast=inputs.broadcast.copy(), received=inputs.received[rows],
         yaw_cmd=params.plan.yaw_cmd[plan_rows], dive_cmd=params.plan.dive_cmd[plan_rows], extras=extras,
         rows=None if save_rows is None else rows, backend=backend, compile_s=compile_s,
         metrics=None if acc is None else finalise(acc, T, params.dt, int(after_mask(T, params.dt, stream.t0_s).sum())),
-        link=link_out, packets=packets, medium=medium_out, **rec,
+        link=link_out, packets=packets, medium=medium_out, current=felt, **rec,
     )
 
 

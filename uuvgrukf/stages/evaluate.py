@@ -38,7 +38,7 @@ from uuvgrukf.runtime import RunInfo, available_memory_bytes, peak_rss_mb
 from uuvgrukf.schema import OUTPUTS, RUN_KIND, RUN_SCHEMA_VERSION, TAU_COLUMNS, TIMESERIES_COLUMNS
 from uuvgrukf.sim.params import build_params, drawn_episodes, formation_offsets, initial_state, nominal_episodes
 from uuvgrukf.sim.rollout import Record, RolloutInputs, record_bytes, rollout
-from uuvgrukf.stages.coverage import replay_record, training_coverage
+from uuvgrukf.stages.coverage import current_summary, replay_record, training_coverage
 from uuvgrukf.stages.packets import build_link, build_medium, draw_link, draw_medium, link_summary, packet_columns
 from uuvgrukf.state import STATE, expand_groups
 from uuvgrukf.streams import Streams
@@ -83,7 +83,8 @@ def memory_needed(cfg: Config) -> int:
       uniforms, the lost packets and the ``(E, T, F)`` received mask) and positioning noise (the normal draws and
       the scaled copy), and its metrics-table rows (episode x estimator x follower x quantity), held three times at
       their peak (the chunks' tables, their concatenation, the sorted copy);
-    - the inputs of the largest chunk (its masks and noise tiled per estimator, its plan grid);
+    - the inputs of the largest chunk (its masks and noise tiled per estimator, its plan grid and a Gauss-Markov
+      current's table);
     - the record of the saved episodes only (every other row's metrics stream, DESIGN §9 / issue 13) and one block
       of the saved time series (every time-series column plus the imm's mode probabilities, 8 bytes each, held as a
       table and once more while Parquet encodes it; the blocks are written one at a time)."""
@@ -96,7 +97,7 @@ def memory_needed(cfg: Config) -> int:
     packets = T // max(1, round(ch.broadcast_period_s / s.dt)) + 1
     noise = packets * 10 * 8 if ch.noise is not None else 0
     per_episode = packets * F * (8 + 1) + T * F + 2 * noise + 3 * S * F * 10 * METRICS_ROW_BYTES
-    inputs = rows * T * F + rows * noise + chunk * T * 17 * 8
+    inputs = rows * T * F + rows * noise + chunk * T * (17 + 3) * 8
     columns = len(TIMESERIES_COLUMNS) + len(cfg.kalman.imm_models)
     block = N * T * columns * 8 * 2  # one (estimator, episode) block of the time series, as a table and encoded
     saved_rows = S * min(ev.save_timeseries, E)  # kept over every chunk until they are written
@@ -327,6 +328,7 @@ def timeseries_table(rec: Record, names: list[str], E: int, n_save: int, first: 
     cols["broadcast"] = np.tile(rec.broadcast, R * N)
     cols["received"] = received.transpose(order).ravel()
     cols |= plant_columns(rec, rows)
+    cols |= current_columns(rec, rows)
     cols |= packet_columns(rec, batch_rows)
     for name, v in rec.extras.items():  # per-step estimator outputs (imm_p_<mode>): NaN for the leader, other rows
         cols[name] = np.concatenate([np.full((R, T, 1), np.nan), v[rows]], 2).transpose(order).ravel()
@@ -340,6 +342,13 @@ def plant_columns(rec: Record, rows: np.ndarray) -> dict[str, np.ndarray]:
     cols = {name: rec.tau[rows][..., j].transpose(order).ravel() for j, name in enumerate(TAU_COLUMNS)}
     cols["saturated"] = rec.saturated[rows].transpose(order).ravel()
     return cols
+
+
+def current_columns(rec: Record, rows: np.ndarray) -> dict[str, np.ndarray]:
+    """``current_n``, ``current_e``, ``current_d``: the current V_c^n each vehicle felt at its own depth [m/s] (zero
+    without a current), in :func:`timeseries_table`'s row order."""
+    c = rec.current[rows] if rec.current is not None else np.zeros((*rec.eta[rows].shape[:3], 3))
+    return {f"current_{a}": c[..., j].transpose(0, 2, 1).ravel() for j, a in enumerate("ned")}
 
 
 def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None = None) -> dict:
@@ -357,7 +366,8 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
     if (swing := slot_swing(cfg)) is not None:
         log.warning("evaluate: %s", swing)
     predictor = load_predictor_for(cfg) if any(n in GRU_ESTIMATORS for n in ev.estimators) else None
-    ood = training_coverage(cfg, predictor)
+    current = current_summary(cfg)  # the current the leader's plans fly through (and the GRU's, if any)
+    ood = training_coverage(cfg, predictor, current)
     chunk = ev.chunk_episodes or ev.episodes
     tables, saved, leader_saturated, leader_depth, links = [], [], [], [], []
     rollout_s = compile_s = 0.0
@@ -386,7 +396,7 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
         "schema_version": RUN_SCHEMA_VERSION, "kind": RUN_KIND, "version": __version__, "seed": cfg.seed,
         "episodes": ev.episodes, "estimators": names, "steps": cfg.scenario.n_steps, "dt": cfg.scenario.dt,
         "scenario": {"kind": cfg.scenario.kind.value, "leader": ev.leader.value},
-        "replay": replay_record(cfg),
+        "replay": replay_record(cfg), "current": current,
         "channel": to_dict(cfg.channel), "transition": cfg.kalman.transition.value,
         "features": cfg.predictor.features.value, "threads": info.threads, "wall_s": None,
         "backend": backend, "timing": {"rollout_s": rollout_s, "compile_s": compile_s, "wall_s": None},

@@ -23,9 +23,12 @@ import yaml
 
 from uuvgrukf import dataset
 from uuvgrukf.config import Config, to_dict
+from uuvgrukf.config.groups import GaussMarkovConfig
+from uuvgrukf.config.rules import require
 from uuvgrukf.errors import UserError
 from uuvgrukf.estimators.base import Ideal
 from uuvgrukf.io import ensure_writable
+from uuvgrukf.kernels.current import felt_ranges
 from uuvgrukf.kernels.kinematics import ned_to_body
 from uuvgrukf.progress import progress
 from uuvgrukf.runtime import available_memory_bytes
@@ -117,10 +120,11 @@ ROW_BYTES = 4 + 8 + 8 + 8 + (len(ETA) + len(ETA_DOT) + len(NU)) * 8
 
 def memory_needed(cfg: Config) -> int:
     """Bytes generate allocates at its peak: the leader's record of every episode (one batched rollout), the body
-    velocities, and the dataset's rows held four times (the column arrays, the DataFrame, the Arrow table and
-    Parquet's buffers). Measured: 950 bytes per episode and step (peak RSS, 1000 x 3000 steps); this gives 1025."""
+    velocities, a Gauss-Markov current's processes and table, and the dataset's rows held four times (the column
+    arrays, the DataFrame, the Arrow table and Parquet's buffers). Measured: 950 bytes per episode and step (peak
+    RSS, 1000 x 3000 steps, the paper's current); this gives 1097."""
     B, T = cfg.generate.episodes, cfg.scenario.n_steps
-    return record_bytes(B, T, 1) + B * T * (len(NU) * 8 + 4 * ROW_BYTES)
+    return record_bytes(B, T, 1) + B * T * (len(NU) * 8 + 4 * ROW_BYTES + 2 * 3 * 8)
 
 
 def check_memory(cfg: Config, available: int | None) -> None:
@@ -136,9 +140,30 @@ def check_memory(cfg: Config, available: int | None) -> None:
     )
 
 
+def check_current(cfg: Config) -> None:
+    """A Gauss-Markov speed's mean is drawn per episode from ``generate.current_speed``: that range must lie within
+    the process's bounds."""
+    v, (lo, hi) = cfg.current.speed, cfg.generate.current_speed
+    if cfg.current.enabled and isinstance(v, GaussMarkovConfig):
+        require(v.min <= lo and hi <= v.max,
+                f"generate.current_speed ({cfg.generate.current_speed}) draws each episode's mean speed, which must "
+                f"lie within [current.speed.min, current.speed.max] = [{v.min}, {v.max}]")
+
+
+def felt_columns(params, rec) -> dict[str, np.ndarray]:
+    """The episode table's record of the current each leader felt at its own depth (``current_speed_min`` ...
+    ``current_direction_swing_deg``, :func:`uuvgrukf.kernels.current.felt_ranges`): the model card's training
+    current (:func:`uuvgrukf.stages.coverage.current_card`)."""
+    p = params.plant.current if params.plant.hydro is None else params.plant.hydro.current
+    comps = None if p is None or p.components is None else p.components[p.rows]
+    felt = felt_ranges(rec.current[:, :, 0], comps)
+    return {f"current_{k}": v for k, v in felt.items()}
+
+
 def run_generate(cfg: Config) -> dict:
     """Simulate every leader episode in one batched rollout and write ``paths.dataset``."""
     start = time.perf_counter()
+    check_current(cfg)
     check_memory(cfg, available_memory_bytes())
     ensure_writable(cfg.paths.dataset)
     episodes = draw_episodes(cfg)  # recorded tracks are read and cleaned here, before the rollout
@@ -171,7 +196,8 @@ def run_generate(cfg: Config) -> dict:
     for j, name in enumerate(NU):
         cols[name] = nu[..., j].ravel()
     frame = pd.DataFrame(cols)
-    table = pd.DataFrame({"episode": np.arange(B, dtype=np.int32), "split": splits, **episodes.as_columns()})
+    table = pd.DataFrame({"episode": np.arange(B, dtype=np.int32), "split": splits, **episodes.as_columns(),
+                          **felt_columns(params, rec)})
     config_yaml = yaml.safe_dump(to_dict(cfg), sort_keys=False)
     path = dataset.write_dataset(cfg.paths.dataset, frame, table, config_yaml, recorded_tracks(episodes))
     counts = {s: splits.count(s) for s in dataset.SPLITS}

@@ -17,6 +17,7 @@ from uuvgrukf.predictor.checkpoint import save_checkpoint
 from uuvgrukf.predictor.coverage import training_ranges
 from uuvgrukf.predictor.features import history_length, make_windows, noisy_windows, resample
 from uuvgrukf.predictor.training import fit, validation_report
+from uuvgrukf.stages.coverage import current_card
 from uuvgrukf.stages.train_residual import run_train_residual, train_episodes
 from uuvgrukf.state import expand_groups
 from uuvgrukf.streams import Streams
@@ -115,7 +116,8 @@ def run_train(cfg: Config) -> dict:
     log.info("training on %d windows, validating on %d (%s)", len(train[0]), len(val[0]), split)
     model, normaliser, history = fit(p, tr, train[:2], val[:2], cfg.seed)
     report = validation_report(model, normaliser, p.features, val[2], val[3], p.sample_period_s, p.symmetric)
-    ranges = _ranges(ds, [0] if tr.single_trajectory else train_episodes(ds, tr) + ds.episode_ids("val"))
+    fitted = [0] if tr.single_trajectory else train_episodes(ds, tr) + ds.episode_ids("val")
+    ranges = _ranges(ds, fitted)
     r_gru = np.maximum(report.r_gru_raw, expand_groups(cfg.kalman.r_gru_floor))
 
     dataset = {"path": str(cfg.paths.dataset), "content_hash": ds.content_hash, "schema_version": SCHEMA_VERSION,
@@ -152,6 +154,7 @@ def run_train(cfg: Config) -> dict:
         "n_val_windows": history.n_val,
         "split": split,
         "training_ranges": ranges,
+        "current": current_card(ds, fitted),  # the current model of the dataset; evaluate checks against it
         "symmetry": symmetry_note(cfg),
         "validation": report.to_dict(),
         "r_gru_raw": checkpoint["r_gru_raw"],

@@ -24,6 +24,7 @@ from uuvgrukf.predictor.coverage import training_ranges
 from uuvgrukf.predictor.features import resample
 from uuvgrukf.predictor.residual import training_windows
 from uuvgrukf.predictor.residual_training import calibrate, fit, predict_residuals
+from uuvgrukf.stages.coverage import current_card
 from uuvgrukf.streams import Streams
 
 log = logging.getLogger(__name__)
@@ -100,6 +101,7 @@ def run_train_residual(cfg: Config, ds: LeaderDataset, start: float) -> dict:
         "val_loss_per_epoch": history.val_loss, **history.record(tr), "n_train_windows": len(train[0]),
         "n_val_windows": len(val[0]),
         "split": f"by episode: {len(train_ids)} train, {len(val_ids)} val", "training_ranges": ranges,
+        "current": current_card(ds, train_ids + val_ids),
         "R_per_horizon": cal.R.tolist(), "Q_per_horizon": cal.Q.tolist(), "gains": cal.gains.tolist(),
         "gains_calibrated": cal.slope.tolist(), "R_calibrated_per_horizon": cal.R_calibrated.tolist(),
         "sigma_calibration": None if var is None else {"within_1sigma": cal.within_1sigma,
