@@ -12,7 +12,7 @@ from uuvgrukf.analysis.stats import LINK_FREE
 from uuvgrukf.config import GRU_ESTIMATORS
 from uuvgrukf.kernels import acoustic
 from uuvgrukf.report import claims as C
-from uuvgrukf.report import figure_data, kinds, link, output, replay, tables
+from uuvgrukf.report import current, figure_data, kinds, link, output, replay, tables
 from uuvgrukf.report.document import Doc, fmt, fmt_stats
 from uuvgrukf.report.load import Job, Run, read_model_card, read_timeseries
 
@@ -269,6 +269,7 @@ def report_run(run: Run, target: Path) -> Path:
 
         m = run.config["metrics"]
         replay.write(doc, outs, run)  # a recorded leader (scenario=replay); nothing for the other kinds
+        current.write(doc, outs, run)  # a current that changes (Gauss-Markov, a depth profile); else nothing
         link.write(doc, outs, run)
         if run.predictor_design == "residual":
             _residual(doc, outs, run, card, card_where)
