@@ -23,6 +23,7 @@ from uuvgrukf.config import (
     ChannelConfig,
     ChannelKind,
     Config,
+    CurrentConfig,
     EvaluateConfig,
     HoldRates,
     LeaderMode,
@@ -32,7 +33,7 @@ from uuvgrukf.config import (
     Transition,
 )
 from uuvgrukf.config.checks import validate
-from uuvgrukf.config.groups import PlantConfig, PlantKind, ThrustHold
+from uuvgrukf.config.groups import GaussMarkovConfig, PlantConfig, PlantKind, ThrustHold
 from uuvgrukf.stages import evaluate
 
 pytest.importorskip("numba")
@@ -183,6 +184,23 @@ def test_tight_limits_amplify_rounding_boundedly():
         saturated[label] = float(a.saturated[:, :, 1:].mean())
     assert saturated["tight"] > 0.5, saturated  # the limits bind
     assert spread["tight"] < 1e-10 and spread["used"] < 1e-13, spread
+
+
+# issue 23: a Gauss-Markov current in every component with a depth profile whose knots the vehicles cross (the
+# leader from 10 m down, the followers from 8 m and 12 m), plus the paper's slow sine on the wandering speed
+WANDERING = CurrentConfig(speed=GaussMarkovConfig(0.3, 0.02, 0.02, 0.0, 0.6),
+                          direction_deg=GaussMarkovConfig(30.0, 3.0, 0.01, -60.0, 120.0),
+                          vertical_deg=GaussMarkovConfig(0.0, 0.3, 0.02, -3.0, 3.0), variation=0.1,
+                          profile=[[9.0, 1.0], [11.0, 0.4], [13.0, 0.7]])
+
+
+@pytest.mark.parametrize(("plant", "controller"), [
+    (PlantConfig(), {"compensate_current": True}),
+    (replace(HYDRO, hold=ThrustHold.u_lin, substeps=2, damping=0.1), {}),
+], ids=["fl-compensate", "hydro-ulin"])
+def test_gauss_markov_current_with_a_depth_profile(plant, controller):
+    cfg = config(30.0, names=["ideal", "kf"], channel=ChannelConfig(loss_rate=0.3), current=WANDERING, plant=plant)
+    assert_equal_runs(replace(cfg, controller=replace(cfg.controller, **controller)))
 
 
 @pytest.mark.parametrize("change", [
