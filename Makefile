@@ -8,7 +8,7 @@ PIP_ARGS ?=
 ARGS    ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow lint bench demo sweep paper estimators learning-curve plant families link mac replay clean
+.PHONY: help setup test test-slow lint bench demo sweep paper estimators learning-curve plant families link mac replay currents clean
 DEMO_RUN  := data/runs/demo
 SWEEP_DIR := data/sweeps/loss_rate
 PAPER_RUN := data/runs/paper
@@ -188,6 +188,17 @@ mac: $(STAMP) ## three followers on a shared medium: aloha/tdma x relay off/on x
 	$(BIN)/uuvgrukf report $(MAC_DIR)/sweep
 	@echo "report: $(MAC_DIR)/sweep/report/report.md"
 
+# make currents (issue 23): the paper design's GRU on the default dataset (the paper's current), then kf and gru_kf on
+# the paper's spiral and a yo-yo leader at 10 % and 30 % Bernoulli loss, under the paper's current and a Gauss-Markov
+# current with a depth profile (benchmarks/currents.py; ARGS="--episodes N --duration S --profile [[z,f],...]")
+CUR_DIR   := data/currents
+CUR_PATHS := paths.dataset=$(CUR_DIR)/leader.parquet paths.model=$(CUR_DIR)/gru.pt
+currents: $(STAMP) ## kf and gru_kf under the paper's current and a Gauss-Markov current with a depth profile
+	$(BIN)/uuvgrukf generate $(CUR_PATHS) hydra.run.dir=$(CUR_DIR)/logs/generate
+	$(BIN)/uuvgrukf train $(CUR_PATHS) hydra.run.dir=$(CUR_DIR)/logs/train
+	$(BIN)/python benchmarks/currents.py --out $(CUR_DIR) --model $(CUR_DIR)/gru.pt $(ARGS)
+	@echo "table: $(CUR_DIR)/currents.md"
+
 clean: ## remove generated data (keeps .venv)
 	rm -rf data/leader.parquet data/models data/runs data/sweeps data/logs data/paper data/estimators data/plant data/families \
-		data/link data/link_lossy data/mac data/replay
+		data/link data/link_lossy data/mac data/replay data/currents
