@@ -7,7 +7,7 @@ both_directions: true          # draw left- and right-hand spirals (a left turn 
 dive_rate: [0.05, 0.15]        # w_z [m/s]
 start_xy: [-100.0, 100.0]      # [m]
 start_depth: [5.0, 30.0]       # z_0 [m]
-current_speed: [0.0, 0.5]      # V_c [m/s] (direction uniform)
+current_speed: [0.0, 0.5]      # V_c [m/s] (direction uniform); current=gauss_markov: each episode's process means
 plant_phase: [0.0, 6.283185307179586]
 families: [paper]              # leader families mixed in the dataset: paper, lawnmower, waypoints, yoyo, random, replay
 tracks: null                   # recorded tracks, a glob of CSV/Parquet files: the family replay cuts windows from them

@@ -288,7 +288,9 @@ class GenerateConfig:
     dive_rate: list[float] = field(default_factory=lambda: [0.05, 0.15])  # w_z range [m/s]
     start_xy: list[float] = field(default_factory=lambda: [-100.0, 100.0])  # start x, y range [m]
     start_depth: list[float] = field(default_factory=lambda: [5.0, 30.0])  # z_0 range [m]
-    current_speed: list[float] = field(default_factory=lambda: [0.0, 0.5])  # V_c range [m/s]
+    # V_c range [m/s] (the direction uniform); under a Gauss-Markov current the range of each episode's speed
+    # process mean (within current.speed.min/max), the direction process's mean uniform, its realisation the episode's
+    current_speed: list[float] = field(default_factory=lambda: [0.0, 0.5])
     plant_phase: list[float] = field(default_factory=lambda: [0.0, 2 * math.pi])  # uncertainty phase
     # leader families mixed in the dataset (paper: spirals drawn from the ranges above; the others from
     # scenario.<family>); episodes are shared out evenly and each split is stratified by family

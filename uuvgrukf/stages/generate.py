@@ -7,7 +7,11 @@ SHA-256 and cleaning, and its episode table the file and window start (``track``
 Episode 0 is the configured scenario (by default the paper's, MATH §7) and is always in the ``test`` split, so
 that evaluating on the paper scenario is out of sample for the default GRU; the paper preset trains on it
 explicitly. The other episodes draw radius, yaw rate, dive rate, start pose, current and uncertainty phase from
-``generate.*`` ranges and are split train/val/test by ``generate.splits``.
+``generate.*`` ranges and are split train/val/test by ``generate.splits``. Under a Gauss-Markov current
+(``current=gauss_markov``) the drawn speed and direction are the means of the episode's processes, and each
+episode flies its own realisation of them (:func:`uuvgrukf.sim.params.current_processes`); the episode table records
+what each leader felt of its current (``current_speed_min`` ... ``current_direction_swing_deg``), which the model
+card keeps as the GRU's training current.
 """
 
 from __future__ import annotations
