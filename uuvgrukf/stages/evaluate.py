@@ -84,7 +84,7 @@ def memory_needed(cfg: Config) -> int:
       the scaled copy), and its metrics-table rows (episode x estimator x follower x quantity), held three times at
       their peak (the chunks' tables, their concatenation, the sorted copy);
     - the inputs of the largest chunk (its masks and noise tiled per estimator, its plan grid and a Gauss-Markov
-      current's table);
+      current's processes and table);
     - the record of the saved episodes only (every other row's metrics stream, DESIGN §9 / issue 13) and one block
       of the saved time series (every time-series column plus the imm's mode probabilities, 8 bytes each, held as a
       table and once more while Parquet encodes it; the blocks are written one at a time)."""
@@ -97,7 +97,7 @@ def memory_needed(cfg: Config) -> int:
     packets = T // max(1, round(ch.broadcast_period_s / s.dt)) + 1
     noise = packets * 10 * 8 if ch.noise is not None else 0
     per_episode = packets * F * (8 + 1) + T * F + 2 * noise + 3 * S * F * 10 * METRICS_ROW_BYTES
-    inputs = rows * T * F + rows * noise + chunk * T * (17 + 3) * 8
+    inputs = rows * T * F + rows * noise + chunk * T * (17 + 2 * 3) * 8
     columns = len(TIMESERIES_COLUMNS) + len(cfg.kalman.imm_models)
     block = N * T * columns * 8 * 2  # one (estimator, episode) block of the time series, as a table and encoded
     saved_rows = S * min(ev.save_timeseries, E)  # kept over every chunk until they are written
