@@ -201,4 +201,4 @@ currents: $(STAMP) ## kf and gru_kf under the paper's current and a Gauss-Markov
 
 clean: ## remove generated data (keeps .venv)
 	rm -rf data/leader.parquet data/models data/runs data/sweeps data/logs data/paper data/estimators data/plant data/families \
-		data/link data/link_lossy data/mac data/replay data/currents
+		data/link data/link_lossy data/mac data/replay data/currents data/learning_curve
