@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -294,3 +295,25 @@ def test_a_window_past_the_end_and_a_stop_without_heading_are_refused(tmp_path):
     assert str(err.value).startswith(path) and "row " in str(err.value) and "scenario.replay.attitude" in str(err.value)
     plan = plan_of(replay_config(path, attitude=ReplayAttitude.recorded)).plan  # the log's heading instead
     assert np.abs(plan.eta_dot[0, 1500:, :2]).max() < 0.01  # at rest after the stop's smoothing
+
+
+def leader_speed(warning: str) -> float:
+    return float(re.search(r"faster than the leader's ([0-9.]+) m/s", warning).group(1))
+
+
+def test_the_slot_swing_warning_of_a_replay_uses_the_tracks_own_turns_and_speed(tmp_path):
+    """A 1.5-m/s spiral at 0.03 rad/s: slots 10 m out swing at 0.3 m/s (no warning); 1000 m out at 30 m/s, faster
+    than the track's own 1.5 m/s; a 0.3-m/s track warns at 20 m, where scenario.speed (1.5 m/s) would not."""
+    from uuvgrukf.stages.evaluate import slot_swing
+
+    cfg = replay_config(write(spiral_frame(300.0), tmp_path / "s.csv"))
+    assert slot_swing(cfg) is None
+    wide = replace(cfg, formation=replace(cfg.formation, distance=1000.0))
+    assert "formation.distance" in slot_swing(wide)
+    assert leader_speed(slot_swing(wide)) == pytest.approx(1.5, rel=0.05)
+    t = np.arange(0.0, 300.0 + 1e-9, PERIOD)
+    X = helix_leader(t, radius=10.0)  # 0.3 m/s at 0.03 rad/s: 10-m slots swing at 0.3 m/s; 20-m ones twice that
+    slow = write(pd.DataFrame({"t": t, "x": X[:, 0], "y": X[:, 1], "z": X[:, 2]}), tmp_path / "slow.csv")
+    cfg = replay_config(slow)
+    far = replace(cfg, formation=replace(cfg.formation, distance=20.0))
+    assert leader_speed(slot_swing(far)) == pytest.approx(0.3, rel=0.05)  # scenario.speed (1.5) would say none

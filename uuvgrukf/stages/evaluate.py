@@ -38,7 +38,7 @@ from uuvgrukf.runtime import RunInfo, available_memory_bytes, peak_rss_mb
 from uuvgrukf.schema import OUTPUTS, RUN_KIND, RUN_SCHEMA_VERSION, TAU_COLUMNS, TIMESERIES_COLUMNS
 from uuvgrukf.sim.params import build_params, drawn_episodes, formation_offsets, initial_state, nominal_episodes
 from uuvgrukf.sim.rollout import Record, RolloutInputs, record_bytes, rollout
-from uuvgrukf.stages.coverage import current_summary, replay_record, training_coverage
+from uuvgrukf.stages.coverage import current_summary, plan_ranges, replay_record, training_coverage
 from uuvgrukf.stages.packets import build_link, build_medium, draw_link, draw_medium, link_summary, packet_columns
 from uuvgrukf.state import STATE, expand_groups
 from uuvgrukf.streams import Streams
@@ -238,6 +238,9 @@ def slot_swing(cfg: Config) -> str | None:
         r, U = abs(s.yaw_rate), abs(s.yaw_rate) * s.radius
     elif s.kind is ScenarioKind.yoyo and not s.yoyo.legs:
         return None  # constant heading: the slots never swing
+    elif s.kind.value == "replay":  # the track's own fastest turn and slowest speed, not scenario.speed
+        ranges = plan_ranges(cfg)
+        r, U = max(abs(v) for v in ranges["yaw_rate"]), ranges["speed"][0]
     else:
         r, U = s.yaw_rate_max, s.speed
     L = float(np.linalg.norm(formation_offsets(cfg.formation)[:, :2], axis=-1).max())
