@@ -224,16 +224,27 @@ def leader_plans(path: Path, tracks: Sequence[tuple[str, np.ndarray, np.ndarray,
                  title: str) -> Path:
     """The leader's trajectory per episode, ``tracks`` (label, t, north x, east y, depth z): left north-east
     (east horizontal), right depth against time (down is down)."""
-    fig = _figure(13, 5.5, left=0.07, right=0.98, bottom=0.1, top=0.88, wspace=0.22)
-    ax_xy, ax_z = fig.subplots(1, 2)
+    fig, ax_xy, ax_z = plan_depth_axes()
     for label, t, x, y, z in tracks:
         (line,) = ax_xy.plot(y, x, linewidth=1.0, label=label)
         ax_xy.plot(y[:1], x[:1], "o", color=line.get_color(), markersize=4)
         ax_z.plot(t, z, linewidth=1.0, color=line.get_color(), label=label)
+    return finish_plan_depth(fig, ax_xy, ax_z, path, title)
+
+
+def plan_depth_axes():
+    """The figure of a plan view (east horizontal, north up) beside depth against time: ``fig, ax_xy, ax_z``."""
+    fig = _figure(13, 5.5, left=0.07, right=0.98, bottom=0.1, top=0.88, wspace=0.22)
+    ax_xy, ax_z = fig.subplots(1, 2)
+    return fig, ax_xy, ax_z
+
+
+def finish_plan_depth(fig, ax_xy, ax_z, path: Path, title: str, t_label: str = "t [s]") -> Path:
+    """Labels, equal aspect, depth down, grid, legend and title of a :func:`plan_depth_axes` figure; writes it."""
     ax_xy.set_xlabel("east y [m]")
     ax_xy.set_ylabel("north x [m]")
     ax_xy.set_aspect("equal", adjustable="datalim")
-    ax_z.set_xlabel("t [s]")
+    ax_z.set_xlabel(t_label)
     ax_z.set_ylabel("depth z [m]")
     ax_z.invert_yaxis()
     for ax in (ax_xy, ax_z):

@@ -19,7 +19,7 @@ import pandas as pd
 from uuvgrukf.errors import UserError
 from uuvgrukf.report.document import Doc, fmt
 from uuvgrukf.report.figure_data import Plot
-from uuvgrukf.report.figures import _figure, _save  # the report's figure layout and atomic PNG writer
+from uuvgrukf.report.figures import finish_plan_depth, plan_depth_axes
 from uuvgrukf.report.load import Run, read_timeseries
 from uuvgrukf.report.output import ReportDir
 from uuvgrukf.report.tables import Table
@@ -76,8 +76,7 @@ def draw_track(path: Path, samples, t, plan, flown, events: list[dict], title: s
     """Plan view (east horizontal, north up) and depth against time: the recorded samples as logged (dots, where
     given; the usable rows, outliers left out, jumps not yet smoothed), the resampled track (the plan) and the
     leader's flown path; smoothed jumps and bridged gaps marked."""
-    fig = _figure(13, 5.5, left=0.07, right=0.98, bottom=0.1, top=0.88, wspace=0.22)
-    ax_xy, ax_z = fig.subplots(1, 2)
+    fig, ax_xy, ax_z = plan_depth_axes()
     if samples is not None:
         st, sx = samples
         ax_xy.plot(sx[:, 1], sx[:, 0], ".", color="0.55", markersize=2.5, label="recorded samples, as logged")
@@ -91,17 +90,7 @@ def draw_track(path: Path, samples, t, plan, flown, events: list[dict], title: s
         if e.get("kind") in ("jump", "gap") and e.get("t_s") is not None:
             ax_z.axvline(e["t_s"], color="tab:orange" if e["kind"] == "jump" else "tab:purple", alpha=0.5,
                          linewidth=0.8)
-    ax_xy.set_xlabel("east y [m]")
-    ax_xy.set_ylabel("north x [m]")
-    ax_xy.set_aspect("equal", adjustable="datalim")
-    ax_z.set_xlabel("t [s] (track time)")
-    ax_z.set_ylabel("depth z [m]")
-    ax_z.invert_yaxis()
-    for ax in (ax_xy, ax_z):
-        ax.grid(alpha=0.3)
-    ax_xy.legend(fontsize=8, title="o start", title_fontsize=8)
-    fig.suptitle(title, fontsize=11, x=0.01, ha="left")
-    return _save(fig, path)
+    return finish_plan_depth(fig, ax_xy, ax_z, path, title, t_label="t [s] (track time)")
 
 
 def _leader(run: Run) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
