@@ -23,7 +23,8 @@ from uuvgrukf.predictor.model import GRUPredictor
 from uuvgrukf.predictor.noise import noise_coverage
 from uuvgrukf.predictor.residual import training_windows
 from uuvgrukf.predictor.residual_training import calibrate, calibrated_gain
-from uuvgrukf.predictor.training import batch_lr, half_mse, train_model
+from uuvgrukf.predictor.schedule import batch_lr
+from uuvgrukf.predictor.training import half_mse, train_model
 from uuvgrukf.state import expand_groups
 
 RESIDUAL = TrainConfig(epochs=12, lr=2e-3, optimizer=Optimizer.adamw, weight_decay=1e-2,

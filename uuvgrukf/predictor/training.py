@@ -16,11 +16,12 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import torch
 
-from uuvgrukf.config import Features, LRSchedule, Optimizer, PredictorConfig, TrainConfig
+from uuvgrukf.config import Features, LRSchedule, PredictorConfig, TrainConfig
 from uuvgrukf.errors import UserError
 from uuvgrukf.kernels.kinematics import wrap_angle
 from uuvgrukf.predictor.features import MIRROR, Normaliser, decode, encode, history_length
 from uuvgrukf.predictor.model import GRUPredictor
+from uuvgrukf.predictor.schedule import EarlyStopping, batch_lr, make_optimizer, param_groups  # noqa: F401 (re-exported)
 from uuvgrukf.state import ANGLES, N_STATE
 from uuvgrukf.streams import Streams
 
@@ -57,14 +58,6 @@ def half_mse(y: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
     return 0.5 * ((y - t) ** 2).sum(dim=1).mean()
 
 
-def param_groups(model: torch.nn.Module, weight_decay: float) -> list[dict]:
-    """Two groups: weight decay on weight tensors, none on biases (MATLAB BiasL2Factor 0). Under Adam the decay
-    is the paper's coupled L2; under AdamW it is decoupled."""
-    decay = [p for n, p in model.named_parameters() if "weight" in n.rsplit(".", 1)[-1]]
-    no_decay = [p for n, p in model.named_parameters() if "weight" not in n.rsplit(".", 1)[-1]]
-    return [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
-
-
 def clip_per_parameter(params: list[torch.nn.Parameter], clip: float) -> None:
     """MATLAB 'l2norm': rescale each parameter's gradient separately to norm <= clip (not the joint norm)."""
     for p in params:
@@ -87,48 +80,6 @@ def _evaluate_loss(model: torch.nn.Module, x: torch.Tensor, y: torch.Tensor, los
         loss = float(loss_fn(model(x), y))
     model.train()
     return loss
-
-
-def make_optimizer(model: torch.nn.Module, cfg: TrainConfig) -> torch.optim.Optimizer:
-    groups = param_groups(model, cfg.weight_decay)
-    if cfg.optimizer is Optimizer.adamw:
-        return torch.optim.AdamW(groups, lr=cfg.lr, betas=(0.9, 0.999), eps=1e-8)
-    return torch.optim.Adam(groups, lr=cfg.lr, betas=(0.9, 0.999), eps=1e-8)
-
-
-def batch_lr(cfg: TrainConfig, step: int, n_batches: int) -> float | None:
-    """The learning rate of batch ``step`` (0-based over the run) where it is set per batch: the linear warm-up
-    (cosine and plateau), then the cosine decay to ``train.lr_min`` over the remaining epochs; None where the
-    epoch-level schedule sets it (step, and plateau after its warm-up)."""
-    if cfg.schedule is LRSchedule.step:
-        return None
-    warm = cfg.warmup_epochs * n_batches
-    if step < warm:
-        return cfg.lr * (step + 1) / warm
-    if cfg.schedule is LRSchedule.plateau:
-        return None
-    total = max(cfg.epochs * n_batches - warm, 1)
-    progress = min((step - warm) / total, 1.0)
-    return cfg.lr_min + 0.5 * (cfg.lr - cfg.lr_min) * (1.0 + math.cos(math.pi * progress))
-
-
-class EarlyStopping:
-    """The best validation loss so far, its epoch and weights; ``stop`` after ``patience`` epochs without a
-    better one (never with patience None)."""
-
-    def __init__(self, patience: int | None, keep: bool) -> None:
-        self.patience, self.keep = patience, keep
-        self.best, self.best_epoch, self.state, self.bad = math.inf, 0, None, 0
-
-    def update(self, epoch: int, val_loss: float, model: torch.nn.Module) -> bool:
-        """Record epoch ``epoch`` (0-based); True when training should stop."""
-        if val_loss < self.best:
-            self.best, self.best_epoch, self.bad = val_loss, epoch + 1, 0
-            if self.keep:
-                self.state = copy.deepcopy(model.state_dict())
-        else:
-            self.bad += 1
-        return self.patience is not None and self.bad >= self.patience
 
 
 def train_model(
