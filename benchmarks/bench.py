@@ -1,17 +1,26 @@
-"""``make bench``: the numba and numpy backends side by side, measured in one process (issue 13). Never asserted.
+"""``make bench``: the targets of issue 22, each with its measured value, against baselines measured in the same
+process. Never asserted; it prints and (``--json``) records.
 
-Prints, for the paper scenario:
+The paper scenario (the default config: N = 3 vehicles, Bernoulli loss at channel.loss_rate), in order:
 
-1. vehicle-steps per second of the rollout (streaming metrics, no per-step record kept) for numpy and numba at
-   B = 1, 16, 256, 1024, with the ideal estimator alone and with the five paper estimators stacked, and the ratio;
-2. the Kalman filter per filter-step (predict every step, an update every broadcast) for filterpy, the numpy
-   batched backend and the compiled kernel, at B = 1024 filters on one thread;
-3. the kernel's compile time from cold (an empty cache directory) and from the cache, each in a fresh process;
-4. the default evaluate (20 episodes x 5 estimators x 1500 s) as a user runs it: wall time and peak resident
-   memory, with ``evaluate.save_timeseries=1`` (the default) and ``=0``, and with ``sim.backend=numpy``;
-5. GRU training time per epoch.
+1. the ceiling reference (``benchmarks/ceiling.py``: the same physics as a minimal scalar numba loop) against the
+   package's compiled rollout with the ideal estimator on the same inputs: the largest relative deviation of the
+   final states and of the streamed errors (it must be rounding: a term missing from either loop would show);
+2. one thread, best of ``--reps`` alternating timed runs per case: vehicle-steps per second of the package's
+   rollout (metrics streamed, no record) with the ideal estimator, the paper's five estimators and the IMM, and of
+   the ceiling (ideal, with and without its minimal stream) at the same number of rows;
+3. two threads against one at B = 256 and 1024 (ideal, and the paper's five);
+4. the compile of the default configuration (``evaluate.estimators``), each in a fresh process: cold (an empty
+   ``NUMBA_CACHE_DIR``) and from that cache: the ``compile_s`` the package reports and the process's wall time;
+5. the default ``uuvgrukf evaluate`` (20 episodes x 5 estimators x 1500 s) as a user runs it: wall and peak RSS
+   (needs the trained GRU at data/models/gru.pt, which ``make demo`` makes);
+6. with ``--suite``: the fast test suite's wall time (``pytest -m "not slow"``);
+7. for reference, the numpy loop against the compiled one (ideal and the paper's five, B <= 256).
 
-Usage: python benchmarks/bench.py [--duration 300] [--skip-evaluate] [--skip-numpy-large]
+Then the table: target | measured | threshold | met/missed. The GRU rows use the trained model when
+data/models/gru.pt exists, else a linear-extrapolation stand-in (``Extrapolating``; the header says which).
+
+Usage: python benchmarks/bench.py [--duration 200] [--reps 3] [--skip-evaluate] [--suite] [--quick] [--json PATH]
 """
 
 from __future__ import annotations
@@ -24,17 +33,17 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import replace
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from pathlib import Path
 
+import ceiling  # benchmarks/ceiling.py, beside this file
 import numpy as np
 
 from uuvgrukf.analysis.stream import stream_spec
 from uuvgrukf.config import PAPER_ESTIMATORS, Config, KalmanConfig
-from uuvgrukf.estimators.kf_backends import make_backend
 from uuvgrukf.estimators.registry import build_estimator
 from uuvgrukf.kernels import channel
-from uuvgrukf.kernels.kalman import transition_matrix
 from uuvgrukf.runtime import apply_threads, default_threads
 from uuvgrukf.sim.params import build_params, initial_state, nominal_episodes
 from uuvgrukf.sim.rollout import RolloutInputs, rollout
@@ -42,6 +51,7 @@ from uuvgrukf.state import expand_groups
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "data" / "models" / "gru.pt"
+START = time.perf_counter()
 
 
 class Extrapolating:
@@ -52,6 +62,10 @@ class Extrapolating:
 
     def predict(self, histories: np.ndarray) -> np.ndarray:
         return 2.0 * histories[:, -1] - histories[:, -2]
+
+
+def progress(msg: str) -> None:
+    print(f"  [{time.perf_counter() - START:6.0f} s] {msg}", flush=True)
 
 
 def machine() -> str:
@@ -69,84 +83,135 @@ def machine() -> str:
             f"{platform.python_version()}, numpy {np.__version__}, numba {numba.__version__}")
 
 
-def rollout_rate(cfg: Config, batch: int, names: list[str], backend: str, predictor) -> float:
-    """Vehicle-steps per second of one rollout of ``batch`` rows (the estimators of ``names`` share them)."""
+_threads_now = [0]
+
+
+def set_threads(n: int) -> None:
+    """The package's loop threads (``runtime.loop_threads`` reads what ``apply_threads`` set) and numba's."""
+    import numba
+
+    if _threads_now[0] != n:
+        apply_threads(n)
+        numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+        _threads_now[0] = n
+
+
+# ---------------------------------------------------------------- timed cases
+
+@dataclass
+class Case:
+    """One timed run: ``run()`` simulates ``vehicle_steps`` vehicle-steps (inputs built beforehand)."""
+
+    label: str
+    batch: int
+    vehicle_steps: int
+    run: Callable[[], object]
+    threads: int = 1  # the loop's threads for this run
+
+
+def scenario(cfg: Config, batch: int, names: list[str]):
+    """Params, initial state and inputs for ``batch`` rows shared by the estimators of ``names`` (as evaluate
+    lays them out: estimator i on rows i * per ... + per), loss masks drawn once."""
     per = max(1, batch // len(names))
     p = build_params(cfg, nominal_episodes(cfg, per), repeat=len(names))
     eta0, eta_dot0 = initial_state(cfg, p)
     B, T, F = p.batch, p.n_steps, p.n_vehicles - 1
     broadcast = channel.broadcast_steps(T, cfg.scenario.dt, cfg.channel.broadcast_period_s)
-    rng = np.random.default_rng(0)
-    lost = channel.bernoulli_lost(rng, (B, int(broadcast.sum()), F), cfg.channel.loss_rate)
+    lost = channel.bernoulli_lost(np.random.default_rng(0), (B, int(broadcast.sum()), F), cfg.channel.loss_rate)
     inputs = RolloutInputs(broadcast=broadcast, received=channel.received_mask(broadcast, lost))
+    return p, eta0, eta_dot0, inputs, per
+
+
+def package_case(cfg: Config, batch: int, names: list[str], predictor, backend: str = "numba",
+                 label: str | None = None) -> Case:
+    """The package's rollout (streaming metrics, no per-step record) of ``names`` on about ``batch`` rows."""
+    p, eta0, eta_dot0, inputs, per = scenario(cfg, batch, names)
     est = build_estimator(cfg, names, per, predictor)
     spec = stream_spec(cfg, p, names, per)
-    t0 = time.perf_counter()
-    rollout(p, est, eta0, eta_dot0, inputs, backend=backend, save_rows=np.zeros(0, np.int64), stream=spec)
-    return B * T * p.n_vehicles / (time.perf_counter() - t0)
+    none = np.zeros(0, np.int64)
+
+    def run():
+        return rollout(p, est, eta0, eta_dot0, inputs, backend=backend, save_rows=none, stream=spec)
+
+    return Case(label or "+".join(names), p.batch, p.batch * p.n_steps * p.n_vehicles, run)
 
 
-def numba_kf_loop():
-    """The compiled kernel's Kalman work per row (uuvgrukf.sim.kernels_nb: Variant B mean, structured A P A^T + Q,
-    the Joseph update) in a loop of its own, so that it is timed without the rest of the rollout."""
-    from numba import njit, prange
-
-    from uuvgrukf.sim import kernels_nb as K
-
-    @njit(parallel=True)
-    def kf_loop(x, P, nu, Q, R, use, steps, dt):
-        for b in prange(x.shape[0]):
-            old, z = np.empty(10), np.empty(10)
-            w, wm, M1 = np.empty((6, 5)), np.empty((6, 10, 10)), np.empty((10, 10))
-            xb, Pb = x[b], P[b]
-            for k in range(steps):
-                for j in range(10):
-                    old[j] = xb[j]
-                K.kinematic_mean(old, nu[b], dt, 1, xb, w)
-                K.predict_cov(Pb, dt, Q, M1)
-                if k % 40 == 0 and use[k // 40, b]:
-                    for j in range(10):
-                        z[j] = xb[j] + 0.01
-                    K.kf_update(xb, Pb, z, R, wm)
-
-    return kf_loop
+def ceiling_case(cfg: Config, batch: int, stream: bool = True) -> Case:
+    """The ceiling loop (ideal estimator) on ``batch`` rows of the same scenario."""
+    p, eta0, eta_dot0, _, _ = scenario(cfg, batch, ["ideal"])
+    args = ceiling.pack(p, eta0, eta_dot0, stream, cfg.metrics.t0_s)
+    return Case(f"ceiling{'' if stream else ' (no stream)'}", p.batch, p.batch * p.n_steps * p.n_vehicles,
+                lambda: ceiling.simulate(*args))
 
 
-def kf_per_step(backend: str, rows: int, steps: int) -> float:
-    """Seconds per filter-step of the Kalman family's work: predict every step, update every 40th."""
-    rng = np.random.default_rng(0)
-    A = transition_matrix(0.1)
-    Q, R = 1e-4 * np.eye(10), 1e-6 * np.eye(10)
-    x = rng.normal(size=(rows, 10)) * 0.1
-    P = np.broadcast_to(0.01 * np.eye(10), (rows, 10, 10)).copy()
-    nu = np.tile([1.5, 0, 0, 0, 0.03], (rows, 1))
-    use = rng.random((steps // 40 + 1, rows)) > 0.1
-    if backend == "numba":
-        kf_loop = numba_kf_loop()
-        kf_loop(x.copy(), P.copy(), nu, Q, R, use, 2, 0.1)  # compile
-        t0 = time.perf_counter()
-        kf_loop(x.copy(), P.copy(), nu, Q, R, use, steps, 0.1)
-        return (time.perf_counter() - t0) / (rows * steps)
-    kf = make_backend(backend, A=A, Q=Q, transition="kinematic", dt=0.1)
-    t0 = time.perf_counter()
-    xx, PP = x, P
-    for k in range(steps):
-        xx, PP = kf.predict(xx, PP, nu)
-        if k % 40 == 0:
-            xx, PP = kf.update(xx, PP, xx + 0.01, use[k // 40], R)
-    return (time.perf_counter() - t0) / (rows * steps)
+def best_rates(cases: list[Case], reps: int) -> list[float]:
+    """Vehicle-steps per second of each case, best of ``reps`` rounds that run every case once in turn (so that
+    a change in the machine's load falls on all of them), each on its own thread count; back to one thread after."""
+    best = [0.0] * len(cases)
+    for _ in range(reps):
+        for i, c in enumerate(cases):
+            set_threads(c.threads)
+            t0 = time.perf_counter()
+            c.run()
+            best[i] = max(best[i], c.vehicle_steps / (time.perf_counter() - t0))
+    set_threads(1)
+    return best
 
 
-def fresh_process_compile(cache_dir: str) -> float:
-    """The kernel's compile (or cache-load) time in a new process with ``NUMBA_CACHE_DIR=cache_dir``."""
-    code = ("import numpy as np; from dataclasses import replace; from uuvgrukf.config import Config;"
-            "from uuvgrukf.stages.evaluate import simulate;"
-            "c = Config(); c = replace(c, scenario=replace(c.scenario, duration_s=1.0),"
-            " evaluate=replace(c.evaluate, estimators=['ideal', 'hold', 'kf', 'imm'], episodes=1, progress=False));"
-            "print(simulate(c, show_progress=False)[0].compile_s)")
+# ---------------------------------------------------------------- sections
+
+def relative_deviation(a: np.ndarray, ref: np.ndarray) -> float:
+    """max |a - ref| over the array's scale max |ref| (0 for two zero arrays)."""
+    scale = float(np.abs(ref).max())
+    return float(np.abs(a - ref).max() / scale) if scale > 0 else float(np.abs(a).max())
+
+
+def ceiling_equality(cfg: Config, batch: int) -> dict[str, float]:
+    """The ceiling's final (eta, eta_dot) and streamed errors against the package's ideal rollout on the same
+    inputs: the largest relative deviation of each."""
+    p, eta0, eta_dot0, inputs, per = scenario(cfg, batch, ["ideal"])
+    rec = rollout(p, build_estimator(cfg, ["ideal"], per, None), eta0, eta_dot0, inputs, backend="numba",
+                  stream=stream_spec(cfg, p, ["ideal"], per))
+    eta, eta_dot, sumsq, maxabs = ceiling.run(p, eta0, eta_dot0, True, cfg.metrics.t0_s)
+    n_after = int((np.arange(p.n_steps) * p.dt >= cfg.metrics.t0_s - 1e-9).sum())
+    out = {"eta": relative_deviation(eta, rec.eta[:, -1]), "eta_dot": relative_deviation(eta_dot, rec.eta_dot[:, -1])}
+    if n_after:
+        out["rmse"] = relative_deviation(np.sqrt(sumsq / n_after), rec.metrics["rmse"])
+        out["max_abs_after"] = relative_deviation(maxabs, rec.metrics["max_abs_after"])
+    return out
+
+
+PROBE = """
+import json, time
+t0 = time.perf_counter()
+from dataclasses import replace
+import numpy as np
+from uuvgrukf.config import Config, KalmanConfig
+from uuvgrukf.stages.evaluate import simulate
+from uuvgrukf.state import expand_groups
+class Extrapolating:
+    history_length = 3
+    r_gru = expand_groups(KalmanConfig().r_gru_floor)
+    def predict(self, h):
+        return 2.0 * h[:, -1] - h[:, -2]
+c = Config()
+c = replace(c, scenario=replace(c.scenario, duration_s={duration}),
+            evaluate=replace(c.evaluate, episodes=1, progress=False))
+rec = simulate(c, show_progress=False, predictor=None if {trained} else Extrapolating())[0]
+print(json.dumps({{"compile_s": rec.compile_s, "in_process_s": time.perf_counter() - t0,
+                  "estimators": list(c.evaluate.estimators)}}))
+"""
+
+
+def fresh_process_compile(cache_dir: str, trained: bool, duration: float = 2.0) -> dict:
+    """The default configuration's compile (or cache load) in a new process with ``NUMBA_CACHE_DIR=cache_dir``:
+    the package's ``compile_s``, the in-process time and the process's wall time."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
-    out = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True)
-    return float(out.stdout.strip().splitlines()[-1])
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", PROBE.format(duration=duration, trained=trained)], env=env,
+                         cwd=ROOT, check=True, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    return {**json.loads(out.stdout.strip().splitlines()[-1]), "wall_s": wall}
 
 
 def evaluate_run(tmp: str, *overrides: str) -> tuple[float, dict]:
@@ -160,92 +225,222 @@ def evaluate_run(tmp: str, *overrides: str) -> tuple[float, dict]:
     return wall, json.loads((run_dir / "summary.json").read_text())
 
 
+def suite_time() -> tuple[float, str, int]:
+    """(wall seconds, pytest's last line, exit status) of the fast suite in a subprocess."""
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-m", "not slow", "-p", "no:cacheprovider"],
+                         cwd=ROOT, capture_output=True, text=True)
+    lines = [s for s in out.stdout.strip().splitlines() if s.strip()]
+    return time.perf_counter() - t0, lines[-1] if lines else "", out.returncode
+
+
+# ---------------------------------------------------------------- the table
+
+@dataclass
+class Target:
+    name: str
+    measured: float | None  # None: not measured (``note`` says why)
+    threshold: float | None  # None: for the record only
+    at_least: bool  # True: measured >= threshold; False: measured <= threshold
+    unit: str = ""
+    note: str = ""
+
+    def status(self) -> str:
+        if self.measured is None:
+            return self.note or "not measured"
+        if self.threshold is None:
+            return "record"
+        ok = self.measured >= self.threshold if self.at_least else self.measured <= self.threshold
+        return "met" if ok else "missed"
+
+    def cells(self) -> tuple[str, str, str]:
+        fmt = (lambda v: f"{v:.2e}") if self.unit == "rel" else (lambda v: f"{v:.3g}{self.unit}")
+        measured = "-" if self.measured is None else fmt(self.measured)
+        threshold = "-" if self.threshold is None else ("≥ " if self.at_least else "≤ ") + fmt(self.threshold)
+        return measured, threshold, self.status()
+
+
+def print_table(targets: list[Target]) -> None:
+    rows = [(t.name, *t.cells()) for t in targets]
+    w = [max(len(r[i]) for r in [("target", "measured", "threshold", "")] + rows) for i in range(4)]
+    print(f"\n{'target':<{w[0]}} | {'measured':>{w[1]}} | {'threshold':>{w[2]}} | met/missed")
+    print(f"{'-' * w[0]}-+-{'-' * w[1]}-+-{'-' * w[2]}-+-{'-' * 10}")
+    for r in rows:
+        print(f"{r[0]:<{w[0]}} | {r[1]:>{w[1]}} | {r[2]:>{w[2]}} | {r[3]}")
+    met = sum(t.status() == "met" for t in targets)
+    missed = sum(t.status() == "missed" for t in targets)
+    print(f"\n{met} met, {missed} missed, {len(targets) - met - missed} recorded or not measured")
+
+
+# ---------------------------------------------------------------- main
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=300.0, help="simulated seconds per throughput rollout")
-    ap.add_argument("--skip-evaluate", action="store_true", help="skip the default-evaluate timings")
-    ap.add_argument("--skip-numpy-large", action="store_true", help="numpy at B <= 256 only (B = 1024 is slow)")
+    ap.add_argument("--duration", type=float, default=None, help="simulated seconds per timed rollout (200)")
+    ap.add_argument("--reps", type=int, default=None, help="alternating rounds per case, the best kept (3)")
+    ap.add_argument("--skip-evaluate", action="store_true", help="skip the default-evaluate timing")
+    ap.add_argument("--suite", action="store_true", help="also time the fast test suite (minutes)")
+    ap.add_argument("--quick", action="store_true", help="tiny sizes: a smoke check of every section")
+    ap.add_argument("--json", type=Path, default=None, help="write every measured number to this file")
     args = ap.parse_args()
-    cores = default_threads()  # as a stage without `threads` runs
-    apply_threads(cores)
+    quick = args.quick
+    duration = args.duration or (20.0 if quick else 200.0)
+    reps = args.reps or (2 if quick else 3)
+    batches = (1, 16) if quick else (1, 16, 256, 1024)
+    thread_batches = (64,) if quick else (256, 1024)
+    numpy_batches = (1, 16) if quick else (1, 16, 256)
+
     cfg = Config()
-    cfg = replace(cfg, scenario=replace(cfg.scenario, duration_s=args.duration))
-    predictor, which = Extrapolating(), "a linear-extrapolation stand-in (no trained model found)"
-    if MODEL.exists():
+    cfg = replace(cfg, scenario=replace(cfg.scenario, duration_s=duration))
+    trained = MODEL.exists()
+    predictor, which = Extrapolating(), "a linear-extrapolation stand-in (no trained model at data/models/gru.pt)"
+    if trained:
         from uuvgrukf.stages.evaluate import load_predictor_for
 
         predictor, which = load_predictor_for(cfg), f"the trained GRU at {MODEL.relative_to(ROOT)}"
-    print(f"uuvgrukf benchmarks on {machine()}")
-    print(f"paper scenario, {args.duration:g} s per rollout, dt = {cfg.scenario.dt} s, N = 3 vehicles, "
-          f"loss 0.2 Bernoulli; GRU rows use {which}\n")
+    five = list(PAPER_ESTIMATORS)
+    print(f"uuvgrukf benchmarks (issue 22) on {machine()}")
+    note = "; --quick: tiny sizes, not the targets' own" if quick else ""
+    print(f"paper scenario, {duration:g} s per timed rollout ({cfg.scenario.n_steps} steps of {cfg.scenario.dt} s), "
+          f"N = 3 vehicles, loss {cfg.channel.loss_rate} Bernoulli; best of {reps} alternating runs; GRU rows use "
+          f"{which}{note}\n", flush=True)
+    record: dict = {"machine": machine(), "duration_s": duration, "reps": reps, "quick": quick, "gru": which}
+    targets: list[Target] = []
 
-    warm = replace(cfg, scenario=replace(cfg.scenario, duration_s=8.0))
-    rollout_rate(warm, 5, list(PAPER_ESTIMATORS), "numba", predictor)  # compile / load the kernel first
+    set_threads(1)
+    progress("compiling or loading the package's kernel and the ceiling loop")
+    warm = replace(cfg, scenario=replace(cfg.scenario, duration_s=min(duration, 20.0)))
+    for names in (["ideal"], five, ["imm"]):
+        package_case(warm, 5, names, predictor).run()
+    ceiling_case(warm, 2).run()
+    ceiling_case(warm, 2, stream=False).run()
 
-    print("1. rollout throughput [vehicle-steps/s] (metrics streamed, no record kept)")
-    print(f"   {'estimators':<12} {'B':>5} {'numpy':>12} {'numba':>12} {'ratio':>7}")
-    for names, label in ((["ideal"], "ideal"), (list(PAPER_ESTIMATORS), "paper five")):
-        for batch in (1, 16, 256, 1024):
-            b = max(batch, len(names)) if label != "ideal" else batch
-            fast = rollout_rate(cfg, b, names, "numba", predictor)
-            if batch == 1024 and args.skip_numpy_large:
-                print(f"   {label:<12} {b:>5} {'-':>12} {fast:>12,.0f} {'-':>7}")
-                continue
-            short = cfg if batch <= 16 else replace(cfg, scenario=replace(cfg.scenario,
-                                                                          duration_s=min(args.duration, 100.0)))
-            slow = rollout_rate(short, b, names, "numpy", predictor)
-            print(f"   {label:<12} {b:>5} {slow:>12,.0f} {fast:>12,.0f} {fast / slow:>6.1f}x")
+    # 1. equality
+    eq_batch = 2 if quick else 16
+    progress(f"1. the ceiling against the package's ideal rollout, B = {eq_batch}")
+    dev = ceiling_equality(cfg, eq_batch)
+    record["ceiling_deviation"] = dev
+    print("1. ceiling vs package (ideal), largest relative deviation: "
+          + ", ".join(f"{k} {v:.2e}" for k, v in dev.items()) + "\n", flush=True)
+    targets.append(Target("ceiling equals the package (final states, stream)", max(dev.values()), 1e-9, False,
+                          "rel"))
 
-    print("\n2. Kalman filter, B = 1024 filters, one thread [us per filter-step: predict + 1/40 update]")
-    apply_threads(1)
-    import numba
+    # 2. one thread
+    print("2. one thread: vehicle-steps/s [ratio to the ceiling at the same B]", flush=True)
+    rates: dict = {}
+    for batch in batches:
+        cases = [package_case(cfg, batch, ["ideal"], predictor, label="ideal"),
+                 package_case(cfg, max(batch, len(five)), five, predictor, label="paper five"),
+                 package_case(cfg, batch, ["imm"], predictor, label="imm")]
+        ceilings = {}
+        for c in cases:
+            if c.batch not in ceilings:
+                ceilings[c.batch] = ceiling_case(cfg, c.batch)
+        extra = [ceiling_case(cfg, batch, stream=False)]
+        timed = cases + list(ceilings.values()) + extra
+        progress(f"   B = {batch}: {', '.join(f'{c.label} (B={c.batch})' for c in timed)}")
+        r = dict(zip((f"{c.label}@{c.batch}" for c in timed), best_rates(timed, reps), strict=True))
+        rates[batch] = r
+        ceil = r[f"ceiling@{batch}"]
+        print(f"   B = {batch:>4}: ceiling {ceil:>11,.0f} (no stream {r[f'ceiling (no stream)@{batch}']:>11,.0f})",
+              flush=True)
+        for c, thr in zip(cases, (0.9, 0.6, 0.45), strict=True):
+            rate = r[f"{c.label}@{c.batch}"]
+            ratio = rate / r[f"ceiling@{c.batch}"]
+            print(f"      {c.label:<11} B = {c.batch:>4} {rate:>11,.0f}  {ratio:5.2f}x", flush=True)
+            what = "ideal + stream" if c.label == "ideal" else c.label
+            targets.append(Target(f"{what}, 1 thread, B = {c.batch}: package / ceiling", ratio, thr, True, "x"))
+    record["one_thread"] = {str(k): v for k, v in rates.items()}
 
-    numba.set_num_threads(1)
-    t_fp = kf_per_step("filterpy", 64, 200)
-    t_np = kf_per_step("batched", 1024, 400)
-    t_nb = kf_per_step("numba", 1024, 4000)
-    print(f"   filterpy {t_fp * 1e6:8.2f}   numpy batched {t_np * 1e6:8.2f}   numba {t_nb * 1e6:8.2f}   "
-          f"(numba / numpy {t_np / t_nb:.1f}x, / filterpy {t_fp / t_nb:.0f}x; filterpy timed on 64 filters)")
-    numba.set_num_threads(cores)
-    apply_threads(cores)
+    # 3. two threads
+    print("\n3. two threads against one (vehicle-steps/s)", flush=True)
+    threads = {}
+    for batch in thread_batches:
+        pair = [package_case(cfg, batch, ["ideal"], predictor, label="ideal"),
+                package_case(cfg, batch, five, predictor, label="paper five")]
+        cases = [replace(c, threads=n) for c in pair for n in (1, 2)]
+        progress(f"   B = {batch}")
+        r = best_rates(cases, reps)
+        for name, one, two, b in (("ideal", r[0], r[1], pair[0].batch), ("paper five", r[2], r[3], pair[1].batch)):
+            threads[f"{name}@{b}"] = {"one": one, "two": two}
+            print(f"   {name:<11} B = {b:>4}: 1 thread {one:>11,.0f}  2 threads {two:>11,.0f}  {two / one:5.2f}x",
+                  flush=True)
+            targets.append(Target(f"{name}, B = {b}: 2 threads / 1 thread", two / one, 1.8, True, "x"))
+    record["two_threads"] = threads
 
-    print("\n3. kernel compile, fresh process each")
+    # 4. compile
+    print("\n4. compile of the default configuration (evaluate.estimators), a fresh process each", flush=True)
     with tempfile.TemporaryDirectory() as cache:
-        cold = fresh_process_compile(cache)
-        cached = fresh_process_compile(cache)
-    print(f"   cold (empty cache) {cold:6.2f} s   from the cache {cached:6.2f} s")
+        progress("   cold (empty NUMBA_CACHE_DIR)")
+        cold = fresh_process_compile(cache, trained)
+        progress("   from that cache")
+        cached = fresh_process_compile(cache, trained)
+    record["compile"] = {"cold": cold, "cached": cached}
+    for label, r in (("cold", cold), ("cached", cached)):
+        print(f"   {label:<7} compile_s {r['compile_s']:6.2f} s   in process {r['in_process_s']:6.2f} s   process wall "
+              f"{r['wall_s']:6.2f} s   ({', '.join(r['estimators'])})", flush=True)
+    targets += [Target("cold compile (compile_s)", cold["compile_s"], 10.0, False, " s"),
+                Target("cold compile, process wall", cold["wall_s"], None, False, " s"),
+                Target("compile from the cache (compile_s)", cached["compile_s"], 0.4, False, " s"),
+                Target("from the cache, process wall", cached["wall_s"], None, False, " s")]
 
-    if not args.skip_evaluate:
-        if not MODEL.exists():
-            print("\n4. default evaluate: skipped (no data/models/gru.pt; run make demo first)")
-        else:
-            print("\n4. default evaluate (20 episodes x 5 estimators x 1500 s, CLI process)")
-            with tempfile.TemporaryDirectory() as tmp:
-                for label, over in (("numba, save_timeseries=1", []),
-                                    ("numba, save_timeseries=0", ["evaluate.save_timeseries=0"]),
-                                    ("numba, save 0, 3000 s", ["evaluate.save_timeseries=0",
-                                                               "scenario.duration_s=3000"]),
-                                    ("numpy, save_timeseries=1", ["sim.backend=numpy"])):
-                    wall, s = evaluate_run(tmp, *over)
-                    t = s["timing"]
-                    print(f"   {label:<26} wall {wall:6.1f} s (in-process {t['wall_s']:5.1f} s: rollout "
-                          f"{t['rollout_s']:5.1f} s, compile/load {t['compile_s']:4.2f} s)   peak RSS "
-                          f"{s['peak_rss_mb']:7.0f} MB")
+    # 5. default evaluate
+    why = ("skipped (--skip-evaluate)" if args.skip_evaluate else
+           None if trained else "skipped: no data/models/gru.pt (make demo, or uuvgrukf generate && uuvgrukf train)")
+    print("\n5. default uuvgrukf evaluate (20 episodes x 5 estimators x 1500 s, CLI process)", flush=True)
+    if why is None:
+        progress("   running")
+        with tempfile.TemporaryDirectory() as tmp:
+            wall, s = evaluate_run(tmp)
+        t = s["timing"]
+        record["evaluate"] = {"wall_s": wall, "peak_rss_mb": s["peak_rss_mb"], "threads": s.get("threads"),
+                              "timing": t}
+        print(f"   wall {wall:6.2f} s (in process {t['wall_s']:5.2f} s: rollout {t['rollout_s']:5.2f} s, compile/load "
+              f"{t['compile_s']:4.2f} s), {s.get('threads')} threads, peak RSS {s['peak_rss_mb']:6.0f} MB", flush=True)
+        targets += [Target("default evaluate wall (2 cores)", wall, 5.0, False, " s"),
+                    Target("default evaluate peak RSS", s["peak_rss_mb"], 500.0, False, " MB")]
+    else:
+        print(f"   {why}", flush=True)
+        targets += [Target("default evaluate wall (2 cores)", None, 5.0, False, " s", why.split(":")[0]),
+                    Target("default evaluate peak RSS", None, 500.0, False, " MB", why.split(":")[0])]
 
-    from uuvgrukf.config import PathsConfig, TrainConfig
-    from uuvgrukf.stages.generate import run_generate
-    from uuvgrukf.stages.train import run_train
+    # 6. the fast suite
+    print("\n6. the fast test suite", flush=True)
+    if args.suite:
+        progress("   pytest -q -m 'not slow' -p no:cacheprovider")
+        wall, last, rc = suite_time()
+        record["suite"] = {"wall_s": wall, "summary": last, "returncode": rc}
+        print(f"   {wall:6.1f} s: {last}", flush=True)
+        targets.append(Target("fast test suite", wall, 240.0, False, " s",
+                              note="" if rc == 0 else f"failed ({last})"))
+    else:
+        print("   not measured: pass --suite", flush=True)
+        targets.append(Target("fast test suite", None, 240.0, False, " s", "not measured: pass --suite"))
 
-    with tempfile.TemporaryDirectory() as tmp:
-        paths = PathsConfig(dataset=f"{tmp}/leader.parquet", model=f"{tmp}/gru.pt")
-        c = replace(Config(), paths=paths, generate=replace(Config().generate, episodes=12),
-                    train=replace(TrainConfig(), epochs=2))
-        run_generate(c)
-        t0 = time.perf_counter()
-        card = run_train(c)
-        t_train = time.perf_counter() - t0
-    print(f"\n5. GRU training (hidden 128, {card['n_train_windows']} windows, {card['batches_per_epoch']} "
-          f"batches/epoch): {t_train / 2:.2f} s per epoch (2 epochs, incl. setup)")
+    # 7. numpy reference
+    print("\n7. the numpy loop against the compiled one, one thread (vehicle-steps/s, for reference)", flush=True)
+    short = replace(cfg, scenario=replace(cfg.scenario, duration_s=min(duration, 100.0)))
+    numpy_rates = {}
+    for names, label in ((["ideal"], "ideal"), (five, "paper five")):
+        for batch in numpy_batches:
+            case = package_case(short, max(batch, len(names)), names, predictor, backend="numpy")
+            b = case.batch
+            progress(f"   {label}, B = {b}")
+            slow = best_rates([case], 1)[0]
+            fast = rates[batch][f"{label}@{b}"]
+            numpy_rates[f"{label}@{b}"] = {"numpy": slow, "numba": fast}
+            print(f"   {label:<11} B = {b:>4}: numpy {slow:>11,.0f}  numba {fast:>11,.0f}  {fast / slow:6.1f}x",
+                  flush=True)
+            targets.append(Target(f"{label}, B = {b}: numba / numpy", fast / slow, None, True, "x"))
+    record["numpy"] = numpy_rates
+
+    print_table(targets)
+    record["targets"] = [{"target": t.name, "measured": t.measured, "threshold": t.threshold,
+                          "at_least": t.at_least, "status": t.status()} for t in targets]
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(record, indent=1))
+        print(f"wrote {args.json}")
 
 
 if __name__ == "__main__":
