@@ -209,20 +209,27 @@ def fresh_process_compile(cache_dir: str, trained: bool, duration: float = 2.0) 
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
     t0 = time.perf_counter()
     out = subprocess.run([sys.executable, "-c", PROBE.format(duration=duration, trained=trained)], env=env,
-                         cwd=ROOT, check=True, capture_output=True, text=True)
+                         cwd=ROOT, capture_output=True, text=True)
     wall = time.perf_counter() - t0
+    if out.returncode != 0:
+        lines = [s for s in out.stderr.strip().splitlines() if s.strip()]
+        return {"error": f"exit {out.returncode}: {lines[-1] if lines else ''}", "wall_s": wall}
     return {**json.loads(out.stdout.strip().splitlines()[-1]), "wall_s": wall}
 
 
-def evaluate_run(tmp: str, *overrides: str) -> tuple[float, dict]:
-    """(wall seconds of the CLI process, its summary.json) for ``uuvgrukf evaluate`` with ``overrides``."""
+def evaluate_run(tmp: str, *overrides: str) -> tuple[float, dict | None, str]:
+    """(wall seconds of the CLI process, its summary.json or None, the error line of a failed run) for
+    ``uuvgrukf evaluate`` with ``overrides``."""
     run_dir = Path(tmp) / f"run{len(list(Path(tmp).glob('run*')))}"
     cli = [sys.executable, "-c", "from uuvgrukf.cli import main; main()", "evaluate", f"hydra.run.dir={run_dir}",
            "evaluate.progress=false", f"paths.model={MODEL}", *overrides]
     t0 = time.perf_counter()
-    subprocess.run(cli, cwd=ROOT, check=True, capture_output=True)
+    out = subprocess.run(cli, cwd=ROOT, capture_output=True, text=True)
     wall = time.perf_counter() - t0
-    return wall, json.loads((run_dir / "summary.json").read_text())
+    if out.returncode != 0:
+        lines = [s for s in (out.stderr + out.stdout).strip().splitlines() if s.strip()]
+        return wall, None, f"exit {out.returncode}: {lines[-1] if lines else ''}"
+    return wall, json.loads((run_dir / "summary.json").read_text()), ""
 
 
 def suite_time() -> tuple[float, str, int]:
@@ -251,7 +258,7 @@ class Target:
         if self.threshold is None:
             return "record"
         ok = self.measured >= self.threshold if self.at_least else self.measured <= self.threshold
-        return "met" if ok else "missed"
+        return ("met" if ok else "missed") + (f" ({self.note})" if self.note else "")
 
     def cells(self) -> tuple[str, str, str]:
         fmt = (lambda v: f"{v:.2e}") if self.unit == "rel" else (lambda v: f"{v:.3g}{self.unit}")
@@ -267,8 +274,8 @@ def print_table(targets: list[Target]) -> None:
     print(f"{'-' * w[0]}-+-{'-' * w[1]}-+-{'-' * w[2]}-+-{'-' * 10}")
     for r in rows:
         print(f"{r[0]:<{w[0]}} | {r[1]:>{w[1]}} | {r[2]:>{w[2]}} | {r[3]}")
-    met = sum(t.status() == "met" for t in targets)
-    missed = sum(t.status() == "missed" for t in targets)
+    met = sum(t.status().startswith("met") for t in targets)
+    missed = sum(t.status().startswith("missed") for t in targets)
     print(f"\n{met} met, {missed} missed, {len(targets) - met - missed} recorded or not measured")
 
 
@@ -377,12 +384,15 @@ def main() -> None:
         cached = fresh_process_compile(cache, trained)
     record["compile"] = {"cold": cold, "cached": cached}
     for label, r in (("cold", cold), ("cached", cached)):
+        if "error" in r:
+            print(f"   {label:<7} failed: {r['error']}", flush=True)
+            continue
         print(f"   {label:<7} compile_s {r['compile_s']:6.2f} s   in process {r['in_process_s']:6.2f} s   process wall "
               f"{r['wall_s']:6.2f} s   ({', '.join(r['estimators'])})", flush=True)
-    targets += [Target("cold compile (compile_s)", cold["compile_s"], 10.0, False, " s"),
-                Target("cold compile, process wall", cold["wall_s"], None, False, " s"),
-                Target("compile from the cache (compile_s)", cached["compile_s"], 0.4, False, " s"),
-                Target("from the cache, process wall", cached["wall_s"], None, False, " s")]
+    for label, r, limit in (("cold compile", cold, 10.0), ("compile from the cache", cached, 0.4)):
+        note = "failed" if "error" in r else ""
+        targets += [Target(f"{label} (compile_s)", r.get("compile_s"), limit, False, " s", note),
+                    Target(f"{label}, process wall", None if note else r["wall_s"], None, False, " s", note)]
 
     # 5. default evaluate
     why = ("skipped (--skip-evaluate)" if args.skip_evaluate else
@@ -391,7 +401,10 @@ def main() -> None:
     if why is None:
         progress("   running")
         with tempfile.TemporaryDirectory() as tmp:
-            wall, s = evaluate_run(tmp)
+            wall, s, error = evaluate_run(tmp)
+        if s is None:
+            why = f"failed: {error}"
+    if why is None:
         t = s["timing"]
         record["evaluate"] = {"wall_s": wall, "peak_rss_mb": s["peak_rss_mb"], "threads": s.get("threads"),
                               "timing": t}
@@ -401,6 +414,7 @@ def main() -> None:
                     Target("default evaluate peak RSS", s["peak_rss_mb"], 500.0, False, " MB")]
     else:
         print(f"   {why}", flush=True)
+        record["evaluate"] = {"skipped": why}
         targets += [Target("default evaluate wall (2 cores)", None, 5.0, False, " s", why.split(":")[0]),
                     Target("default evaluate peak RSS", None, 500.0, False, " MB", why.split(":")[0])]
 
