@@ -100,7 +100,14 @@ def interval95(values: np.ndarray) -> tuple[float, float, float, int]:
     mean = float(v.mean())
     if n == 1:
         return mean, mean, mean, 1
-    from scipy.stats import t as student_t  # scipy ships with filterpy; imported lazily
-
-    half = float(student_t.ppf(0.975, n - 1) * v.std(ddof=1) / math.sqrt(n))
+    half = t975(n - 1) * float(v.std(ddof=1)) / math.sqrt(n)
     return mean, mean - half, mean + half, n
+
+
+def t975(dof: int) -> float:
+    """The 97.5 % quantile of Student's t with ``dof`` degrees of freedom: scipy's ``stdtrit``, the function that
+    ``scipy.stats.t.ppf`` evaluates (the same number), imported lazily from scipy.special (about 0.2 s) rather
+    than scipy.stats (about 1 s)."""
+    from scipy.special import stdtrit
+
+    return float(stdtrit(dof, 0.975))

@@ -22,6 +22,7 @@ of the finite values (``n`` of them), ``n_nan`` counts the others, and the worst
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -38,7 +39,7 @@ from uuvgrukf.analysis.estimate import (
     ESTIMATE_METRICS,
     pooled_rmse,
 )
-from uuvgrukf.analysis.metrics import FOLLOWER_METRICS, METRICS, QUANTITIES
+from uuvgrukf.analysis.metrics import FOLLOWER_METRICS, METRICS, QUANTITIES, t975
 
 POSITION = ("x", "y", "z")
 LINK_FREE = ("ideal",)  # estimators that never use the acoustic link (DESIGN §5)
@@ -102,6 +103,16 @@ def nan_for_null(obj: object) -> object:
 
 BOOTSTRAP_RESAMPLES = 2000
 BOOTSTRAP_SEED = 0  # fixed, not the run's seed: the interval is a function of the values alone
+BOOTSTRAP_BLOCK = 2**20  # indices drawn at a time: at most about a million in memory
+
+
+@functools.lru_cache(maxsize=16)
+def _resample_indices(n: int) -> np.ndarray:
+    """The bootstrap's ``(BOOTSTRAP_RESAMPLES, n)`` resample indices for a sample of ``n`` values (n small enough
+    for one draw): they depend on n alone (fixed seed), so every statistic of the run shares one draw."""
+    idx = np.random.default_rng(BOOTSTRAP_SEED).integers(0, n, (BOOTSTRAP_RESAMPLES, n))
+    idx.flags.writeable = False
+    return idx
 
 
 def interval95(finite: np.ndarray, signed: bool = False) -> tuple[float, float]:
@@ -109,14 +120,15 @@ def interval95(finite: np.ndarray, signed: bool = False) -> tuple[float, float]:
     percentile bootstrap (module docstring); a sample with a negative value is signed whatever the caller said."""
     n, mean = finite.size, float(finite.mean())
     if signed or finite.min() < 0:
-        from scipy.stats import t as student_t  # scipy ships with filterpy; imported lazily
-
-        half = float(student_t.ppf(0.975, n - 1) * finite.std(ddof=1) / math.sqrt(n))
+        half = t975(n - 1) * float(finite.std(ddof=1)) / math.sqrt(n)
         return mean - half, mean + half
-    rng = np.random.default_rng(BOOTSTRAP_SEED)
-    block = max(1, 2**20 // n)  # resamples per draw: at most about a million indices in memory
-    means = np.concatenate([finite[rng.integers(0, n, (min(block, BOOTSTRAP_RESAMPLES - i), n))].mean(1)
-                            for i in range(0, BOOTSTRAP_RESAMPLES, block)])
+    block = max(1, BOOTSTRAP_BLOCK // n)  # resamples per draw
+    if block >= BOOTSTRAP_RESAMPLES:  # one draw: the indices are cached per n
+        means = finite[_resample_indices(n)].mean(1)
+    else:
+        rng = np.random.default_rng(BOOTSTRAP_SEED)
+        means = np.concatenate([finite[rng.integers(0, n, (min(block, BOOTSTRAP_RESAMPLES - i), n))].mean(1)
+                                for i in range(0, BOOTSTRAP_RESAMPLES, block)])
     lo, hi = np.quantile(means, [0.025, 0.975])
     return float(lo), float(hi)
 
@@ -137,35 +149,95 @@ def episode_stats(values: np.ndarray | pd.Series, lower_is_worse: bool = False, 
     return EpisodeStats(mean, interval95(finite, signed), worst, n, n_nan)
 
 
+class Rows:
+    """The rows of a ``metrics.parquet`` table (DESIGN §8) as arrays, keyed once for many reductions.
+
+    Each (estimator, episode, vehicle) gets an integer key that sorts as a pivot on the three sorts them
+    (estimator name, episode, vehicle), so that :meth:`per_episode` is a scatter into a (key, quantity) array and
+    a reduction over each episode's contiguous followers instead of a pivot and a groupby per call.
+    """
+
+    def __init__(self, metrics: pd.DataFrame):
+        self.metrics = metrics
+        self.quantity = metrics["quantity"].astype(str).to_numpy()
+        self.names, est = np.unique(metrics["estimator"].astype(str).to_numpy(), return_inverse=True)
+        self.episodes, ep = np.unique(metrics["episode"].astype(int).to_numpy(), return_inverse=True)
+        _, veh = np.unique(metrics["vehicle"].to_numpy(), return_inverse=True)
+        self.n_veh = int(veh.max(initial=-1)) + 1
+        self.key = (est.astype(np.int64) * self.episodes.size + ep) * self.n_veh + veh
+        self._values: dict[str, np.ndarray] = {}
+
+    def values(self, metric: str) -> np.ndarray:
+        if metric not in self._values:
+            self._values[metric] = self.metrics[metric].astype(float).to_numpy()
+        return self._values[metric]
+
+    def per_episode(self, metric: str, quantities: Sequence[str], over_quantities: str = "max",
+                    over_followers: str = "max") -> Reduced:
+        """One value per (estimator, episode), as :func:`per_episode` computes it."""
+        want = np.isin(self.quantity, list(quantities))
+        keys, pos = np.unique(self.key[want], return_inverse=True)  # the pivot's rows
+        quantity, value = self.quantity[want], self.values(metric)[want]
+        a = np.full((keys.size, len(quantities)), np.nan)
+        for j, q in enumerate(quantities):
+            mine = pos[quantity == q]
+            if np.unique(mine).size < mine.size:
+                raise ValueError("Index contains duplicate entries, cannot reshape")
+            a[mine, j] = value[quantity == q]
+        per_follower = a.max(1) if over_quantities == "max" else np.sqrt((a**2).sum(1))  # NaN propagates
+        episode_key = keys // self.n_veh  # (estimator, episode) of each follower row
+        starts = np.flatnonzero(np.r_[True, episode_key[1:] != episode_key[:-1]])[:keys.size]  # none if no rows
+        if keys.size == 0:
+            reduced = per_follower
+        elif over_followers in ("max", "min"):  # numpy's reductions propagate NaN: a NaN follower, a NaN episode
+            reduced = (np.maximum if over_followers == "max" else np.minimum).reduceat(per_follower, starts)
+        else:  # pandas' reduction (its summation for the mean), NaN propagated the same way
+            reduced = getattr(pd.Series(per_follower).groupby(episode_key, sort=True), over_followers)()
+            nan = pd.Series(np.isnan(per_follower)).groupby(episode_key, sort=True).any()
+            reduced = np.where(nan.to_numpy(bool), np.nan, reduced.to_numpy(float))
+        episode_key = episode_key[starts]
+        return Reduced(self.names[episode_key // self.episodes.size],
+                       self.episodes[episode_key % self.episodes.size].astype(np.int64), reduced)
+
+
+@dataclass(frozen=True)
+class Reduced:
+    """One value per (estimator, episode), sorted by estimator name then episode (:meth:`Rows.per_episode`)."""
+
+    estimator: np.ndarray
+    episode: np.ndarray
+    value: np.ndarray
+
+    def of(self, estimator: str) -> np.ndarray:
+        """The values of one estimator in episode order (empty when it has no rows)."""
+        return self.value[self.estimator == estimator]
+
+    def series(self, estimator: str) -> pd.Series:
+        """:meth:`of` as a Series indexed by episode (an empty float Series when the estimator has no rows)."""
+        mine = self.estimator == estimator
+        if not mine.any():
+            return pd.Series(dtype=float)
+        return pd.Series(self.value[mine], index=pd.Index(self.episode[mine], name="episode"), dtype=float)
+
+    def to_series(self) -> pd.Series:
+        index = pd.MultiIndex.from_arrays([pd.Index(self.estimator, dtype=str), self.episode],
+                                          names=["estimator", "episode"])
+        return pd.Series(self.value, index=index, dtype=float)
+
+
 def per_episode(metrics: pd.DataFrame, metric: str, quantities: Sequence[str], over_quantities: str = "max",
                 over_followers: str = "max") -> pd.Series:
     """One value per (estimator, episode): ``quantities`` combined per follower, then reduced over followers.
 
     ``metrics`` has the columns of ``metrics.parquet`` (DESIGN §8); NaN propagates (module docstring).
     """
-    sub = metrics.loc[metrics["quantity"].astype(str).isin(quantities)]
-    frame = pd.DataFrame({"estimator": sub["estimator"].astype(str), "episode": sub["episode"].astype(int),
-                          "vehicle": sub["vehicle"], "quantity": sub["quantity"].astype(str),
-                          "value": sub[metric].astype(float)})
-    wide = frame.pivot(index=["estimator", "episode", "vehicle"], columns="quantity", values="value")
-    a = wide.reindex(columns=list(quantities)).to_numpy(float)
-    per_follower = a.max(1) if over_quantities == "max" else np.sqrt((a**2).sum(1))  # NaN propagates
-    s = pd.Series(per_follower, index=wide.index.droplevel("vehicle"), dtype=float)
-    levels = ["estimator", "episode"]
-    reduced = getattr(s.groupby(level=levels), over_followers)()
-    return reduced.mask(s.isna().groupby(level=levels).any())  # pandas' reductions skip NaN; ours must not
+    return Rows(metrics).per_episode(metric, quantities, over_quantities, over_followers).to_series()
 
 
 def episode_values(metrics: pd.DataFrame, estimator: str, metric: str, quantities: Sequence[str],
                    over_quantities: str = "max", over_followers: str = "max") -> pd.Series:
     """:func:`per_episode` of one estimator, indexed by episode (empty when the estimator has no rows)."""
-    return _of(per_episode(metrics, metric, quantities, over_quantities, over_followers), estimator)
-
-
-def _of(per: pd.Series, estimator: str) -> pd.Series:
-    if estimator not in per.index.get_level_values("estimator"):
-        return pd.Series(dtype=float)
-    return per.xs(estimator, level="estimator")
+    return Rows(metrics).per_episode(metric, quantities, over_quantities, over_followers).series(estimator)
 
 
 def applies(metric: str, estimator: str) -> bool:
@@ -226,10 +298,12 @@ PAIRED = ("max_position_error_m", "position_rmse_m", "estimate_rmse_m", "estimat
 def comparison(metrics: pd.DataFrame, estimators: Sequence[str]) -> dict[str, dict[str, EpisodeStats | None]]:
     """The estimator comparison: per estimator and :data:`COMPARISON` column, the episode statistics (None
     where the column does not apply, see :func:`applies`)."""
-    per = {c.name: per_episode(metrics, c.metric, c.quantities, c.over_quantities, c.over_followers)
+    rows = Rows(metrics)
+    per = {c.name: rows.per_episode(c.metric, c.quantities, c.over_quantities, c.over_followers)
            for c in COMPARISON}
+
     def stats(c: Column, est: str) -> EpisodeStats | None:
-        return episode_stats(_of(per[c.name], est), c.lower_is_worse, c.signed) if applies(c.metric, est) else None
+        return episode_stats(per[c.name].of(est), c.lower_is_worse, c.signed) if applies(c.metric, est) else None
 
     return {est: {c.name: stats(c, est) for c in COMPARISON} for est in estimators}
 
@@ -238,17 +312,17 @@ def summarise(metrics: pd.DataFrame, estimators: Sequence[str]) -> dict:
     """summary.json's ``"summary"``: per estimator, metric and quantity the episode statistics of the worst
     follower; the follower metrics (separation, loss rate) once per estimator, None where they do not apply."""
     out: dict = {}
-    per = {(m, q): per_episode(metrics, m, (q,)) for m in METRICS for q in QUANTITIES}
-    per |= {(m, "x"): per_episode(metrics, m, ("x",), over_followers=FOLLOWER_REDUCTION[m])
-            for m in FOLLOWER_METRICS}
+    rows = Rows(metrics)
+    per = {(m, q): rows.per_episode(m, (q,)) for m in METRICS for q in QUANTITIES}
+    per |= {(m, "x"): rows.per_episode(m, ("x",), over_followers=FOLLOWER_REDUCTION[m]) for m in FOLLOWER_METRICS}
+    per |= {(m, "x"): rows.per_episode(m, ("x",)) for m in ESTIMATE_METRICS}
 
     def stats(metric: str, q: str, est: str) -> dict | None:
         if not applies(metric, est):
             return None
-        return episode_stats(_of(per[(metric, q)], est), FOLLOWER_REDUCTION.get(metric) == "min",
+        return episode_stats(per[(metric, q)].of(est), FOLLOWER_REDUCTION.get(metric) == "min",
                              metric in SIGNED_METRICS).to_dict()
 
-    per |= {(m, "x"): per_episode(metrics, m, ("x",)) for m in ESTIMATE_METRICS}
     for est in estimators:
         out[est] = {m: {q: stats(m, q, est) for q in QUANTITIES} for m in METRICS}
         out[est] |= {m: stats(m, "x", est) for m in (*FOLLOWER_METRICS, *ESTIMATE_METRICS)}
@@ -260,15 +334,21 @@ def by_follower(metrics: pd.DataFrame, estimators: Sequence[str]) -> dict:
     (separation, loss rate, :data:`estimate.ESTIMATE_METRICS`), the statistics over episodes."""
     rows = metrics.loc[metrics["quantity"].astype(str) == "x"]
     names = [m for m in (*FOLLOWER_METRICS, *ESTIMATE_METRICS) if m in rows.columns]
+    estimator = rows["estimator"].astype(str).to_numpy()
+    vehicle, episode = rows["vehicle"].to_numpy(), rows["episode"].to_numpy()
+    values = {m: rows[m].to_numpy() for m in names}
     out: dict = {}
     for est in estimators:
-        mine = rows.loc[rows["estimator"].astype(str) == est]
-        out[est] = {f"UUV{int(v) + 1}": {m: _follower_stats(f.sort_values("episode")[m], m, est) for m in names}
-                    for v, f in mine.groupby("vehicle", sort=True)}
+        mine = np.flatnonzero(estimator == est)
+        mine = mine[np.lexsort((episode[mine], vehicle[mine]))]  # by vehicle, then episode
+        out[est] = {}
+        for v in np.unique(vehicle[mine]):
+            f = mine[vehicle[mine] == v]
+            out[est][f"UUV{int(v) + 1}"] = {m: _follower_stats(values[m][f], m, est) for m in names}
     return out
 
 
-def _follower_stats(values: pd.Series, metric: str, est: str) -> dict | None:
+def _follower_stats(values: np.ndarray, metric: str, est: str) -> dict | None:
     return episode_stats(values, signed=metric in SIGNED_METRICS).to_dict() if applies(metric, est) else None
 
 
@@ -280,13 +360,14 @@ def paired(metrics: pd.DataFrame, estimators: Sequence[str], reference: str = RE
     if reference not in estimators:
         return {}
     out: dict[str, dict[str, EpisodeStats]] = {}
+    rows = Rows(metrics)
     for name in PAIRED:
         c = COLUMNS[name]
-        per = per_episode(metrics, c.metric, c.quantities, c.over_quantities, c.over_followers)
-        ref = _of(per, reference)
+        per = rows.per_episode(c.metric, c.quantities, c.over_quantities, c.over_followers)
+        ref = per.series(reference)
         for est in estimators:
             if est != reference:
-                mine = _of(per, est)
+                mine = per.series(est)
                 out.setdefault(est, {})[name] = episode_stats(mine - ref.reindex(mine.index), signed=True)
     return out
 
