@@ -293,6 +293,9 @@ def metrics_table(cfg: Config, rec: Record, names: list[str], E: int, first: int
     return pd.DataFrame(cols)
 
 
+TIMESERIES_KEYS = ("episode", "estimator", "vehicle", "t")  # the columns of a time series with no rows
+
+
 def timeseries_table(rec: Record, names: list[str], E: int, n_save: int, first: int = 0,
                      batch_rows: np.ndarray | None = None) -> pd.DataFrame:
     """Long format, one row per (episode, estimator, vehicle, step) for the first ``n_save`` episodes of the
@@ -301,7 +304,12 @@ def timeseries_table(rec: Record, names: list[str], E: int, n_save: int, first: 
     if batch_rows is None:
         batch_rows = np.array([s * E + e for s in range(len(names)) for e in range(n_save)], dtype=int)
     if batch_rows.size == 0:
-        return pd.DataFrame({c: [] for c in ("episode", "estimator", "vehicle", "t")})
+        return pd.DataFrame({c: [] for c in TIMESERIES_KEYS})
+    return pd.DataFrame(timeseries_columns(rec, names, E, first, batch_rows))
+
+
+def timeseries_columns(rec: Record, names: list[str], E: int, first: int, batch_rows: np.ndarray) -> dict:
+    """:func:`timeseries_table`'s columns for the batch rows ``batch_rows`` (at least one), as arrays."""
     # positions of those rows in the record (which holds the saved rows only, in ``rec.rows`` order)
     rows = batch_rows if rec.rows is None else np.searchsorted(rec.rows, batch_rows)
     if rec.rows is not None and not np.array_equal(rec.rows[rows], batch_rows):
@@ -317,7 +325,7 @@ def timeseries_table(rec: Record, names: list[str], E: int, n_save: int, first: 
     R = rows.size
     cols = {
         "episode": np.repeat((first + batch_rows % E).astype(np.int32), N * T),
-        "estimator": pd.Categorical(np.repeat(np.asarray(names)[batch_rows // E], N * T), categories=names),
+        "estimator": pd.Categorical.from_codes(np.repeat(batch_rows // E, N * T), categories=names),
         "vehicle": np.tile(np.repeat(np.arange(N, dtype=np.int16), T), R),
         "t": np.tile(rec.t, R * N),
     }
@@ -335,7 +343,7 @@ def timeseries_table(rec: Record, names: list[str], E: int, n_save: int, first: 
     cols |= packet_columns(rec, batch_rows)
     for name, v in rec.extras.items():  # per-step estimator outputs (imm_p_<mode>): NaN for the leader, other rows
         cols[name] = np.concatenate([np.full((R, T, 1), np.nan), v[rows]], 2).transpose(order).ravel()
-    return pd.DataFrame(cols)
+    return cols
 
 
 def plant_columns(rec: Record, rows: np.ndarray) -> dict[str, np.ndarray]:
@@ -431,10 +439,24 @@ def run_evaluate(cfg: Config, out_dir: str | os.PathLike, info: RunInfo | None =
     return summary
 
 
+def arrow_table(cols: dict):
+    """``pa.Table.from_pandas(pd.DataFrame(cols), preserve_index=False)`` without the DataFrame: the same
+    columns, types, nulls (a float NaN is null, as pandas writes it) and pandas metadata (taken from an empty
+    frame of the same columns), each array converted once instead of copied into and out of pandas' blocks."""
+    import pyarrow as pa
+
+    schema = pa.Schema.from_pandas(pd.DataFrame({k: v[:0] for k, v in cols.items()}), preserve_index=False)
+    return pa.Table.from_arrays([pa.array(v, type=schema.field(k).type, from_pandas=True) for k, v in cols.items()],
+                                schema=schema)
+
+
 def write_timeseries(path: Path, saved: list[tuple[int, int, Record]], names: list[str], n_save: int) -> None:
     """``timeseries.parquet`` in the one-batch order (estimator, episode, vehicle, t), one row group per
     (estimator, episode) block, so that only one block's table is in memory at a time. ``saved``: (first episode,
-    episodes, record) per chunk."""
+    episodes, record) per chunk.
+
+    Dictionary encoding only for the columns that are not floats: a float column (mostly distinct values) never
+    fits a dictionary page, and trying cost three quarters of the write for a file 8 % larger."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -443,14 +465,14 @@ def write_timeseries(path: Path, saved: list[tuple[int, int, Record]], names: li
         for s in range(len(names)):
             for first, n, rec in saved:
                 for e in range(min(n_save - first, n)):
-                    block = timeseries_table(rec, names, n, n_save - first, first, batch_rows=np.array([s * n + e]))
-                    t = pa.Table.from_pandas(block, preserve_index=False)
+                    t = arrow_table(timeseries_columns(rec, names, n, first, np.array([s * n + e])))
                     if writer is None:
-                        writer = pq.ParquetWriter(path, t.schema)
+                        dictionary = [f.name for f in t.schema if not pa.types.is_floating(f.type)]
+                        writer = pq.ParquetWriter(path, t.schema, use_dictionary=dictionary)
                     writer.write_table(t)
-                    del block, t
+                    del t
         if writer is None:  # nothing saved: an empty table with the key columns
-            pd.DataFrame({c: [] for c in ("episode", "estimator", "vehicle", "t")}).to_parquet(path, index=False)
+            pd.DataFrame({c: [] for c in TIMESERIES_KEYS}).to_parquet(path, index=False)
     finally:
         if writer is not None:
             writer.close()
