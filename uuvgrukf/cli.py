@@ -7,6 +7,7 @@ sweeps, ``--cfg job`` prints the composed config; the top-level help explains th
 
 from __future__ import annotations
 
+import gc
 import signal
 import sys
 from pathlib import Path
@@ -125,13 +126,19 @@ def report(
 
 
 def main() -> None:
-    """Console-script entry point. SIGTERM stops a run as Ctrl-C does (unless the caller ignores it)."""
+    """Console-script entry point. SIGTERM stops a run as Ctrl-C does (unless the caller ignores it).
+
+    On the way out the garbage collector's objects are frozen: the interpreter's final collections otherwise walk
+    every object torch, numba and pandas made (0.6-1.2 s of a default evaluate's exit); the process ends anyway,
+    its outputs are written and closed, and atexit handlers still run."""
     if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
         signal.signal(signal.SIGTERM, _terminate)
     try:
         app()
     except KeyboardInterrupt as exc:  # outside a command (Typer's own handling covers the rest)
         sys.exit(_interrupted(exc))
+    finally:
+        gc.freeze()
 
 
 if __name__ == "__main__":
