@@ -29,7 +29,7 @@ import json, sys, uuvgrukf, uuvgrukf.sim as sim
 from uuvgrukf.sim import kernels_nb
 {extra}
 print(json.dumps({{"package": uuvgrukf.__file__, "key": str(getattr(sim, "KERNEL_CACHE", None)),
-                  "used": kernels_nb.run_steps.stats.cache_path}}))
+                  "used": kernels_nb.kernel(True, False).stats.cache_path}}))
 """
 
 

@@ -51,6 +51,10 @@ EstK = namedtuple("EstK", "dt coast L slot H fill_s fill_steps n_modes compensat
 State = namedtuple("State", "eta eta_dot W tau x P nu since count hist flags corr predicted imm_x imm_P imm_nu "
                             "imm_mu interact bad done stamp_k c_ok c_slot cx cP cnu csince cix ciP cinu cimu cint")
 Inputs = namedtuple("Inputs", "broadcast bindex received noise gru_z gru_need arrival sent bstep")
+# the leader of each group of rows that share one: per row its group; per group the state carried from stretch
+# to stretch (eta0, ed0, the RBF weights W, the thrust tau_s) and, over a stretch, the tables the followers' pass
+# reads: eta, ed (G, L + 1, 5) at each step and its end, the command u, the thrust tau (G, L, 5), the limit flag sat
+Lead = namedtuple("Lead", "group eta0 ed0 W tau_s eta ed u tau sat")
 Acc = namedtuple("Acc", "af ai offs min_sep sat_n min_z")  # the two blocks of uuvgrukf.analysis.stream, slot offsets
 Rec = namedtuple("Rec", "save_idx eta eta_dot eta_d eta_dot_d u_lin tau saturated hat extra")
 
@@ -58,6 +62,8 @@ log = logging.getLogger("uuvgrukf")
 SWITCH_CODES = {"sat": 0, "tanh": 1, "sign": 2}
 TRANSITION_CODES = {"kinematic": 0, "cv": 1}
 BLOCKS_PER_THREAD = 4  # row blocks per loop thread (row_blocks)
+SHARE_LEADER = True  # rows whose leader inputs are equal share one simulated leader (False: one per row)
+LEAD_BYTES = 64 * 2 ** 20  # the leader tables' budget: stretches are cut so that they fit
 
 
 class UnsupportedError(ValueError):
@@ -345,19 +351,45 @@ class Prepared:
                 st.corr[rows, :F] = corrections
                 st.predicted[rows, :F] = np.where(E, predicted & ~rx, bel.predicted)
 
+    def leader_groups(self) -> tuple[np.ndarray, np.ndarray]:
+        """(group of each row, first row of each group): rows whose leader is given the same inputs (plan, plant
+        row, current, true model and initial state of vehicle 0) share one simulated leader; with the five
+        estimators of an evaluation as rows of one episode, it is simulated once, not five times. The leader never
+        reads a follower, so a shared leader is the same bits as one simulated per row."""
+        B = self.B
+        if not SHARE_LEADER:
+            return np.arange(B), np.arange(B)
+        st, pa = self.state, self.plant_a
+        parts = (self.sim.plan_rows, pa.phase, pa.cur_base, pa.cur_rows, pa.tv[:, 0], pa.ts[:, 0], st.eta[:, 0],
+                 st.eta_dot[:, 0], st.W[:, 0], st.tau[:, 0])
+        key = np.concatenate([np.ascontiguousarray(a).reshape(B, -1).view(np.uint8) for a in parts], axis=1)
+        _, first, group = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        return group.reshape(B).astype(np.int64), first.astype(np.int64)
+
+    def _lead(self, group: np.ndarray, first: np.ndarray, steps: int) -> Lead:
+        st, G = self.state, first.size
+        return Lead(_c(group, np.int64), _c(st.eta[first, 0]), _c(st.eta_dot[first, 0]), _c(st.W[first, 0]),
+                    _c(st.tau[first, 0]), _empty(G, steps + 1, 5), _empty(G, steps + 1, 5), _empty(G, steps, 5),
+                    _empty(G, steps, 5), np.zeros((G, steps), bool))
+
     def run(self, progress: Callable[[int], None] | None = None) -> float:
         """The whole rollout; returns the seconds spent in the first (compiling) call.
 
         The kernel runs in stretches between stops: every broadcast when the link decides there (acoustic) or a
         GRU row exists, and every step where some follower fuses a slot when a GRU row exists (the predictions
-        are made there, before the step); otherwise twenty stretches, for the progress bar."""
-        from uuvgrukf.sim import kernels_nb
-
+        are made there, before the step); otherwise twenty stretches, for the progress bar, or more where the
+        leader tables need it (:data:`LEAD_BYTES`). Each stretch is two passes: the shared leaders, then every
+        row's followers."""
         T = self.T
+        kern = nb.kernel(self.plant_k.mode == 0, bool((self.est.code == nb.IMM).any()))
+        group, first = self.leader_groups()
+        G = first.size
+        span = int(max(1, min(T, LEAD_BYTES // (G * 8 * 21))))
+        lead = self._lead(group, first, span)
         args = (self.sim, self.ctrl, self.plant_k, self.plant_a, self.est, self.est_k, self.state, self.inputs,
-                self.acc, self.rec)
+                self.acc, self.rec, lead)
         bsteps = [int(k) for k in self.inputs.bstep]
-        stops = {0, T, *range(0, T, max(1, T // 20))}
+        stops = {0, T, *range(0, T, max(1, T // 20)), *range(0, T, span)}
         if self.hooks or self.decides:
             stops.update(bsteps)
         if self.hooks:
@@ -366,11 +398,12 @@ class Prepared:
         from uuvgrukf.runtime import loop_threads
 
         n = loop_threads(self.B)
-        blocks = row_blocks(self.B, n)
+        rows = np.arange(self.B, dtype=np.int64)
+        passes = ((nb.LEADER, first, row_blocks(G, n)), (nb.FOLLOWERS, rows, row_blocks(self.B, n)))
         t0 = time.perf_counter()
-        kernels_nb.run_steps(0, 0, 0, 0, *args)  # an empty range: compiles, or loads numba's cache (uuvgrukf.sim)
+        kern(nb.LEADER, 0, 0, first, 0, 0, *args)  # an empty range: compiles, or loads numba's cache (uuvgrukf.sim)
         compile_s = time.perf_counter() - t0
-        pool = ThreadPoolExecutor(n) if len(blocks) > 1 else None
+        pool = ThreadPoolExecutor(n) if n > 1 and self.B > 1 else None
         try:
             a = heapq.heappop(heap)
             while a < T:
@@ -386,10 +419,12 @@ class Prepared:
                 while heap[0] <= a:
                     heapq.heappop(heap)
                 b = heap[0]
-                if pool is None:
-                    kernels_nb.run_steps(a, b, 0, self.B, *args)
-                else:
-                    list(pool.map(lambda blk, a=a, b=b: kernels_nb.run_steps(a, b, blk[0], blk[1], *args), blocks))
+                for part, which, blocks in passes:
+                    if pool is None or len(blocks) == 1:
+                        kern(part, a, b, which, 0, which.size, *args)
+                    else:
+                        list(pool.map(lambda blk, a=a, b=b, part=part, which=which: kern(part, a, b, which, blk[0],
+                                                                                          blk[1], *args), blocks))
                 if progress is not None:
                     progress(b)
                 a = heapq.heappop(heap)

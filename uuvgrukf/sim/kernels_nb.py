@@ -587,44 +587,45 @@ def fl_accel_rows(K, pv, sa, ca, cx, cy, cz, prof, u, i, rk, ie, iv, io):
 
 
 @njit(**JIT)
-def fl_advance(K, pv, phase, base, tab, cr, prof, eta, ed, u, N, t, dt, rk):
-    """``plant.plant_step`` for every vehicle of a row: RK4 sub-steps of one control period, in place on
-    (eta, ed) ``(N, 5)``. Stage by stage over the vehicles, so the shared terms are computed once per stage.
+def fl_advance(K, pv, phase, base, tab, cr, prof, eta, ed, u, i0, i1, t, dt, rk):
+    """``plant.plant_step`` for vehicles [i0, i1) of a row: RK4 sub-steps of one control period, in place on
+    (eta, ed) ``(N, 5)``; each vehicle's arithmetic is its own, so a leader moved alone is the same bits. Stage by
+    stage over the vehicles, so the shared terms are computed once per stage.
     Rows of ``rk (N, 10, 5)``: 0 k1v, 1 k2x, 2 k2v, 3 k3x, 4 k3v, 5 k4x, 6 k4v, 7 stage eta, 8 eta, 9 eta_dot."""
     n = K.substeps
     h = dt / n
-    for i in range(N):
+    for i in range(i0, i1):
         for j in range(5):
             rk[i, 8, j] = eta[i, j]
             rk[i, 9, j] = ed[i, j]
     for s in range(n):
         ti = t + s * h
         sa, ca, cx, cy, cz = fl_terms(K, phase, base, tab, cr, ti)
-        for i in range(N):
+        for i in range(i0, i1):
             fl_accel_rows(K, pv, sa, ca, cx, cy, cz, prof, u, i, rk, 8, 9, 0)
             for j in range(5):
                 rk[i, 1, j] = rk[i, 9, j] + 0.5 * h * rk[i, 0, j]
                 rk[i, 7, j] = rk[i, 8, j] + 0.5 * h * rk[i, 9, j]
         sa, ca, cx, cy, cz = fl_terms(K, phase, base, tab, cr, ti + 0.5 * h)
-        for i in range(N):
+        for i in range(i0, i1):
             fl_accel_rows(K, pv, sa, ca, cx, cy, cz, prof, u, i, rk, 7, 1, 2)
             for j in range(5):
                 rk[i, 3, j] = rk[i, 9, j] + 0.5 * h * rk[i, 2, j]
                 rk[i, 7, j] = rk[i, 8, j] + 0.5 * h * rk[i, 1, j]
-        for i in range(N):
+        for i in range(i0, i1):
             fl_accel_rows(K, pv, sa, ca, cx, cy, cz, prof, u, i, rk, 7, 3, 4)
             for j in range(5):
                 rk[i, 5, j] = rk[i, 9, j] + h * rk[i, 4, j]
                 rk[i, 7, j] = rk[i, 8, j] + h * rk[i, 3, j]
         sa, ca, cx, cy, cz = fl_terms(K, phase, base, tab, cr, ti + h)
-        for i in range(N):
+        for i in range(i0, i1):
             fl_accel_rows(K, pv, sa, ca, cx, cy, cz, prof, u, i, rk, 7, 5, 6)
             for j in range(5):
                 e_new = rk[i, 8, j] + (h / 6.0) * (rk[i, 9, j] + 2.0 * rk[i, 1, j] + 2.0 * rk[i, 3, j] + rk[i, 5, j])
                 rk[i, 9, j] = rk[i, 9, j] + (h / 6.0) * (rk[i, 0, j] + 2.0 * rk[i, 2, j] + 2.0 * rk[i, 4, j]
                                                          + rk[i, 6, j])
                 rk[i, 8, j] = e_new
-    for i in range(N):
+    for i in range(i0, i1):
         for j in range(5):
             eta[i, j] = rk[i, 8, j]
             ed[i, j] = rk[i, 9, j]
@@ -827,10 +828,11 @@ def kalman_step(EL, K, code, mode, x, P, nu, since, count, hist, flags, corr, pr
 
 
 @njit(**JIT)
-def follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, corr, predicted, need, z, imm_x, imm_P,
-                  imm_nu, imm_mu, imm_old, imm_x0, imm_P0, interact, k, bc, rx, packet, leader, out, w, wm, M1, tmp):
-    """One estimator step of follower f (``Estimator.step`` of the row's code), writing X_hat into ``out``; ``bc``:
-    the step fuses a slot (received: ``rx`` with ``packet``)."""
+def follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, corr, predicted, need, z, k, bc, rx,
+                  packet, leader, out, w, wm, M1, tmp):
+    """One estimator step of follower f (``Estimator.step`` of the row's code; the IMM's is :func:`imm_step`, which
+    the kernel calls itself, so that a configuration without it never compiles it), writing X_hat into ``out``;
+    ``bc``: the step fuses a slot (received: ``rx`` with ``packet``)."""
     if code == IDEAL:
         for q in range(10):
             out[q] = leader[q]
@@ -840,10 +842,6 @@ def follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, cor
                 x[f, q] = packet[q] if mode == 0 or q < 5 else 0.0
         for q in range(10):
             out[q] = x[f, q]
-    elif code == IMM:
-        since[f] = imm_step(EL, K, imm_x[f], imm_P[f], imm_nu[f], imm_mu[f], imm_old[f], imm_x0[f], imm_P0[f],
-                            since[f], interact[f], k, bc, rx, packet, out, w, wm, M1, tmp)
-        interact[f] = bc
     else:
         since[f], count[f] = kalman_step(EL, K, code, mode, x[f], P[f], nu[f], since[f], count[f], hist[f], flags[f],
                                          corr[f], predicted[f], need and bc, z, k, bc, rx, packet, out, w, wm, M1,
@@ -851,33 +849,50 @@ def follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, cor
 
 
 @njit(**JIT)
-def chain_copy(to_saved, j, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx, cP, cnu, csince, cix,
-               ciP, cinu, cimu, cint):
+def chain_save(j, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx, cP, cnu, csince, cix, ciP, cinu,
+               cimu, cint):
     """Copy follower f's chain state (what silent steps change: x, P, nu, since, the IMM's modes and its interaction
-    flag) into saved copy j (``to_saved``; 0: after the newest fused stamp, 1: the snapshot at the last broadcast)
-    or back from it. The slot state (histories, counts, corrections) changes only when a slot is fused."""
-    n = imm_x.shape[1]
-    if to_saved:
-        cx[f, j, :] = x[f]
-        cP[f, j, :, :] = P[f]
-        cnu[f, j, :] = nu[f]
-        cix[f, j] = imm_x[f]
-        ciP[f, j] = imm_P[f]
-        cinu[f, j] = imm_nu[f]
-        cimu[f, j, :n] = imm_mu[f]
-        csince[f, j] = since[f]
-        cint[f, j] = interact[f]
-    else:
-        x[f, :] = cx[f, j]
-        P[f, :, :] = cP[f, j]
-        nu[f, :] = cnu[f, j]
-        imm_x[f] = cix[f, j]
-        imm_P[f] = ciP[f, j]
-        imm_nu[f] = cinu[f, j]
-        imm_mu[f, :] = cimu[f, j, :n]
-        since[f] = csince[f, j]
-        interact[f] = cint[f, j]
+    flag) into saved copy j (0: after the newest fused stamp, 1: the snapshot at the last broadcast). The slot state
+    (histories, counts, corrections) changes only when a slot is fused. ``j`` must not be a literal (a literal
+    argument compiles the function once per value)."""
+    for q in range(10):
+        cx[f, j, q] = x[f, q]
+        for p in range(10):
+            cP[f, j, q, p] = P[f, q, p]
+    for q in range(5):
+        cnu[f, j, q] = nu[f, q]
+    for i in range(imm_x.shape[1]):
+        for q in range(10):
+            cix[f, j, i, q] = imm_x[f, i, q]
+            for p in range(10):
+                ciP[f, j, i, q, p] = imm_P[f, i, q, p]
+        for q in range(5):
+            cinu[f, j, i, q] = imm_nu[f, i, q]
+        cimu[f, j, i] = imm_mu[f, i]
+    csince[f, j] = since[f]
+    cint[f, j] = interact[f]
 
+
+@njit(**JIT)
+def chain_load(j, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx, cP, cnu, csince, cix, ciP, cinu,
+               cimu, cint):
+    """Follower f's chain state back from saved copy j (:func:`chain_save`)."""
+    for q in range(10):
+        x[f, q] = cx[f, j, q]
+        for p in range(10):
+            P[f, q, p] = cP[f, j, q, p]
+    for q in range(5):
+        nu[f, q] = cnu[f, j, q]
+    for i in range(imm_x.shape[1]):
+        for q in range(10):
+            imm_x[f, i, q] = cix[f, j, i, q]
+            for p in range(10):
+                imm_P[f, i, q, p] = ciP[f, j, i, q, p]
+        for q in range(5):
+            imm_nu[f, i, q] = cinu[f, j, i, q]
+        imm_mu[f, i] = cimu[f, j, i]
+    since[f] = csince[f, j]
+    interact[f] = cint[f, j]
 
 # ---------------------------------------------------------------- the loop
 
@@ -945,260 +960,357 @@ def accumulate(af, ai, offs, band, age_edges, first_after, dt, tol, b, f, k, e, 
     af[b, f, o_pd] = d
 
 
-@njit(**JIT)
-def run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R):
-    """Steps [k0, k1) of row b (on row-local copies of its state, written back at the end)."""
-    N, F, dt = S.N, S.F, S.dt
-    Fm = max(F, 1)
-    # row-local state
-    eta, ed, W, tau_s = X.eta[b].copy(), X.eta_dot[b].copy(), X.W[b].copy(), X.tau[b].copy()
-    x, P, nu = X.x[b].copy(), X.P[b].copy(), X.nu[b].copy()
-    since, count = X.since[b].copy(), X.count[b].copy()
-    hist, flags, corr, predicted = X.hist[b].copy(), X.flags[b].copy(), X.corr[b].copy(), X.predicted[b].copy()
-    imm_x, imm_P, imm_nu, imm_mu = X.imm_x[b].copy(), X.imm_P[b].copy(), X.imm_nu[b].copy(), X.imm_mu[b].copy()
-    imm_old, imm_x0, imm_P0 = np.empty_like(imm_x), np.empty_like(imm_x), np.empty_like(imm_P)
-    interact = X.interact[b].copy()
-    # delivery (uuvgrukf.sim.delivery): the last slot fused, the saved chain states, the snapshot's validity
-    done, stamp_k, c_ok = X.done[b].copy(), X.stamp_k[b].copy(), X.c_ok[b].copy()
-    cx, cP, cnu, csince = X.cx[b].copy(), X.cP[b].copy(), X.cnu[b].copy(), X.csince[b].copy()
-    cix, ciP, cinu, cimu, cint = X.cix[b].copy(), X.ciP[b].copy(), X.cinu[b].copy(), X.cimu[b].copy(), X.cint[b].copy()
-    c_slot = X.c_slot[b]
-    fused = np.zeros(Fm, np.bool_)
-    fused_at = np.zeros(Fm, np.int64)
-    gru_z, gru_need = IN.gru_z[b].copy(), IN.gru_need[b].copy()
-    phase_b, base, tv, ts = PA.phase[b], PA.cur_base[b].copy(), PA.tv[b].copy(), PA.ts[b].copy()
-    tab, cr, prof = PA.cur_tab, PA.cur_rows[b], PA.prof.copy()  # the current's table (shared, read only), profile
-    # row-local copies of the small shared parameter arrays: views of shared arrays inside the loop would touch
-    # their reference counts from every thread at once
-    pv = PA.pv.copy()
-    offsets = S.offsets.copy()
-    EL = Est(E.code, E.mode, E.trans.copy(), E.Q.copy(), E.R_true.copy(), E.R_gru.copy(), E.mode_trans.copy(),
-             E.Qm.copy(), E.M.copy())
-    code, mode = E.code[b], E.mode[b]
-    # scratch
-    leader = np.empty(10)
-    packet = np.empty(10)
-    xhat = np.empty((Fm, 10))
-    des = np.empty((3, N, 5))  # eta_d, eta_dot_d, eta_ddot_d used for control
-    tru = np.empty((3, Fm, 5))  # followers' desired from the true leader
-    acc5 = np.empty(5)
-    u = np.empty((N, 5))
-    dk = np.zeros((N, 5))
-    e = np.empty(10)
-    w = np.empty((6, 5))
-    wm = np.empty((6, 10, 10))
-    M1 = np.empty((10, 10))
-    tmp = np.empty((4, 10))
-    hw = np.empty((5, 5))
-    rk = np.empty((9, 5))
-    rk3 = np.empty((N, 10, 5))
-    tau = np.empty(5)
-    pr = S.plan_rows[b]
-    r = R.save_idx[b]
-    # arrays read or written in the loop, taken out of their tuples once
-    plan_eta, plan_dot, plan_ddot, s_change, band, age_edges = (S.plan_eta, S.plan_dot, S.plan_ddot, S.last_change,
-                                                               S.band, S.age_edges)
-    received, noise, broadcast, bindex = IN.received, IN.noise, IN.broadcast, IN.bindex
-    arrival, sent, bstep = IN.arrival, IN.sent, IN.bstep
-    comp = K.compensate
-    r_eta, r_eta_dot, r_eta_d, r_eta_dot_d, r_u, r_tau, r_sat, r_hat, r_extra = (
-        R.eta, R.eta_dot, R.eta_d, R.eta_dot_d, R.u_lin, R.tau, R.saturated, R.hat, R.extra)
-    af, ai, offs = A.af, A.ai, A.offs
-    min_sep, sat_n, min_z = A.min_sep, A.sat_n, A.min_z
-    has_noise = IN.noise.shape[0] > 0
-    nf = IN.noise.shape[2] if has_noise else 1
-    has_dk = C.compensate and PK.has_current
-    bad_k, bad_what = -1, -1
-    kinematic = S.kinematic[pr]  # a kinematic replay: the leader is its plan
-    for k in range(k0, k1):
-        t = k * dt
-        if kinematic:
-            for j in range(5):
-                eta[0, j] = plan_eta[pr, k, j]
-                ed[0, j] = plan_dot[pr, k, j]
-        for j in range(5):
-            leader[j] = eta[0, j]
-            leader[5 + j] = ed[0, j]
-        bc = broadcast[k]
-        m = bindex[k]
-        if bc:
-            for q in range(10):
-                sent[b, m, q] = leader[q]
-            c_slot = m
-        for f in range(F):
-            out = xhat[f]
-            if bc and comp and code >= KALMAN:  # the snapshot: the chain state before the broadcast step
-                chain_copy(True, 1, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx, cP, cnu, csince,
-                           cix, ciP, cinu, cimu, cint)
-                c_ok[f] = True
-            ev = -1  # the newest slot not yet fused that arrives now (sim.delivery.events)
-            for mm in range(done[f] + 1, m + 1):
-                if arrival[b, mm, f] == k:
-                    ev = mm
-            fused[f] = False
-            if ev < 0:  # the hot path, every step: follower_step's silent branch written out (inlined; a call
-                # with this many arrays costs their reference counts, 2.6x the whole loop's time)
-                if code == IDEAL:
-                    for q in range(10):
-                        out[q] = leader[q]
-                elif code == HOLD:
-                    for q in range(10):
-                        out[q] = x[f, q]
-                elif code == IMM:
-                    since[f] = imm_step(EL, K, imm_x[f], imm_P[f], imm_nu[f], imm_mu[f], imm_old[f], imm_x0[f],
-                                        imm_P0[f], since[f], interact[f], k, False, False, packet, out, w, wm, M1, tmp)
-                    interact[f] = False
-                else:
-                    since[f], count[f] = kalman_step(EL, K, code, mode, x[f], P[f], nu[f], since[f], count[f],
-                                                     hist[f], flags[f], corr[f], predicted[f], False, gru_z[f], k,
-                                                     False, False, packet, out, w, wm, M1, tmp)
-            else:
-                km = bstep[ev]
-                rx = received[b, km, f]
-                for q in range(10):
-                    packet[q] = sent[b, ev, q] + noise[b, ev, f if nf > 1 else 0, q] if has_noise else sent[b, ev, q]
-                if code < KALMAN or not comp:  # hold, ideal, or the naive fusion: the packet as measured now
-                    follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, corr, predicted,
-                                  gru_need[f], gru_z[f], imm_x, imm_P, imm_nu, imm_mu, imm_old, imm_x0, imm_P0,
-                                  interact, k, True, rx, packet, leader, out, w, wm, M1, tmp)
-                else:  # at the stamp: the state before step km, the broadcast step there, then on to k
-                    if c_ok[f] and c_slot == ev:
-                        chain_copy(False, 1, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx, cP, cnu,
-                                   csince, cix, ciP, cinu, cimu, cint)
-                    else:
-                        chain_copy(False, 0, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx, cP, cnu,
-                                   csince, cix, ciP, cinu, cimu, cint)
-                        for j in range(stamp_k[f] + 1, km):
-                            follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, corr, predicted,
-                                          False, gru_z[f], imm_x, imm_P, imm_nu, imm_mu, imm_old, imm_x0, imm_P0,
-                                          interact, j, False, False, packet, leader, out, w, wm, M1, tmp)
-                    follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, corr, predicted,
-                                  gru_need[f], gru_z[f], imm_x, imm_P, imm_nu, imm_mu, imm_old, imm_x0, imm_P0,
-                                  interact, km, True, rx, packet, leader, out, w, wm, M1, tmp)
-                    chain_copy(True, 0, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx, cP, cnu,
-                               csince, cix, ciP, cinu, cimu, cint)
-                    stamp_k[f] = km
-                    for j in range(km + 1, k + 1):
-                        follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, corr, predicted,
-                                      False, gru_z[f], imm_x, imm_P, imm_nu, imm_mu, imm_old, imm_x0, imm_P0,
-                                      interact, j, False, False, packet, leader, out, w, wm, M1, tmp)
-                c_ok[f] = False
-                done[f] = ev
-                fused[f] = rx
-                fused_at[f] = km
-            if code == IMM and r >= 0:
-                for jj in range(K.n_modes):
-                    r_extra[r, k, f, jj] = imm_mu[f, jj]
-        for j in range(5):
-            des[0, 0, j] = plan_eta[pr, k, j]
-            des[1, 0, j] = plan_dot[pr, k, j]
-            des[2, 0, j] = plan_ddot[pr, k, j]
-            acc5[j] = des[2, 0, j]
-        for f in range(F):
-            off = offsets[f]
-            follower_desired(xhat[f], off, acc5, des[0, f + 1], des[1, f + 1], des[2, f + 1])
-            follower_desired(leader, off, acc5, tru[0, f], tru[1, f], tru[2, f])
-        if has_dk:
-            wx, wy, wz, _, _, _ = current_vec(PK, base, tab, cr, t)
-            for i in range(N):
-                if PK.has_profile:
-                    g = profile_at(prof, eta[i, 2])[0]
-                    current_disturbance(g * wx, g * wy, g * wz, pv[CUR_GAINS], eta[i, 3], eta[i, 4], dk[i])
-                else:
-                    current_disturbance(wx, wy, wz, pv[CUR_GAINS], eta[i, 3], eta[i, 4], dk[i])
-        for i in range(N):
-            control(C, W, eta, ed, des, dk, has_dk, u, i)
-            for j in range(5):
-                if not np.isfinite(u[i, j]) and bad_what < 0:
-                    bad_what = i
-        if r >= 0:
-            for i in range(N):
+# which vehicles a pass of the kernel moves: the leader of each group of rows that share it, then every row's
+# followers (reading its group's leader from the pass before)
+LEADER, FOLLOWERS = 1, 2
+
+
+def kernel(fl: bool, imm: bool):
+    """The compiled loop for one configuration: ``fl`` the plant's mode FL (else mode NL, ``plant=hydro``),
+    ``imm`` whether some row runs the IMM. Each is a separate compiled function, so a run compiles only the plant
+    and estimators it uses; numba's cache keys a closure on its cell values, so each is cached on its own."""
+    key = (bool(fl), bool(imm))
+    if key not in _KERNELS:
+        _KERNELS[key] = _make_kernel(*key)
+    return _KERNELS[key]
+
+
+_KERNELS: dict = {}
+
+
+def _make_kernel(FL, HAS_IMM):  # noqa: N803 (compile-time constants of the closure: numba prunes their branches)
+    @njit(**JIT)
+    def run(part, k0, k1, rows, b0, b1, S, C, PK, PA, E, K, X, IN, A, R, LD):
+        """Steps [k0, k1) of rows ``rows[b0:b1]``. ``part`` LEADER: the leader of each group of rows that share one
+        (``LD.group``; ``rows`` one row per group), from the group's carried state into the tables of ``LD``;
+        FOLLOWERS: every row that has not failed (``X.bad[b, 0] < 0``), its leader read from those tables, on
+        row-local copies of its state, written back at the end. Releases the GIL: the driver runs one block of
+        rows per thread."""
+        lead = part == LEADER
+        N, F, dt = S.N, S.F, S.dt
+        Fm = max(F, 1)
+        i_lo = 0 if lead else 1  # the vehicles this pass moves: [i_lo, i_hi)
+        i_hi = 1 if lead else N
+        # a runtime 0, 1 and False: a literal argument would compile a callee once per value
+        ZERO = k0 - k0  # noqa: N806
+        ONE = ZERO + 1  # noqa: N806
+        off = ZERO > 0
+        comp = K.compensate
+        has_noise = IN.noise.shape[0] > 0
+        nf = IN.noise.shape[2] if has_noise else 1
+        has_dk = C.compensate and PK.has_current
+        # scratch
+        leader = np.empty(10)
+        packet = np.empty(10)
+        xhat = np.empty((Fm, 10))
+        des = np.empty((3, N, 5))  # eta_d, eta_dot_d, eta_ddot_d used for control
+        tru = np.empty((3, Fm, 5))  # followers' desired from the true leader
+        acc5 = np.empty(5)
+        u = np.empty((N, 5))
+        dk = np.zeros((N, 5))
+        e = np.empty(10)
+        w = np.empty((6, 5))
+        wm = np.empty((6, 10, 10))
+        M1 = np.empty((10, 10))
+        tmp = np.empty((4, 10))
+        hw = np.empty((5, 5))
+        rk = np.empty((9, 5))
+        rk3 = np.empty((N, 10, 5))
+        tau = np.empty(5)
+        fused = np.zeros(Fm, np.bool_)
+        fused_at = np.zeros(Fm, np.int64)
+        # arrays read or written in the loop, taken out of their tuples once
+        plan_eta, plan_dot, plan_ddot, s_change, band, age_edges = (S.plan_eta, S.plan_dot, S.plan_ddot,
+                                                                   S.last_change, S.band, S.age_edges)
+        received, noise, broadcast, bindex = IN.received, IN.noise, IN.broadcast, IN.bindex
+        arrival, sent, bstep = IN.arrival, IN.sent, IN.bstep
+        r_eta, r_eta_dot, r_eta_d, r_eta_dot_d, r_u, r_tau, r_sat, r_hat, r_extra = (
+            R.eta, R.eta_dot, R.eta_d, R.eta_dot_d, R.u_lin, R.tau, R.saturated, R.hat, R.extra)
+        af, ai, offs = A.af, A.ai, A.offs
+        min_sep, sat_n, min_z = A.min_sep, A.sat_n, A.min_z
+        l_eta, l_ed, l_u, l_tau, l_sat = LD.eta, LD.ed, LD.u, LD.tau, LD.sat
+        # row-local copies of the small shared parameter arrays: views of shared arrays inside the loop would
+        # touch their reference counts from every thread at once
+        pv = PA.pv.copy()
+        offsets = S.offsets.copy()
+        EL = Est(E.code, E.mode, E.trans.copy(), E.Q.copy(), E.R_true.copy(), E.R_gru.copy(), E.mode_trans.copy(),
+                 E.Qm.copy(), E.M.copy())
+        prof = PA.prof.copy()
+        tab = PA.cur_tab  # the current's table (shared, read only)
+        for bi in range(b0, b1):
+            b = rows[bi]
+            if not lead and X.bad[b, 0] >= 0:
+                continue
+            g = LD.group[b]
+            # row-local state
+            eta, ed, W, tau_s = X.eta[b].copy(), X.eta_dot[b].copy(), X.W[b].copy(), X.tau[b].copy()
+            if lead:  # the leader's state is its group's, carried from stretch to stretch
                 for j in range(5):
-                    r_eta[r, k, i, j] = eta[i, j]
-                    r_eta_dot[r, k, i, j] = ed[i, j]
-                    r_u[r, k, i, j] = u[i, j]
-                    if i == 0:
-                        r_eta_d[r, k, 0, j] = des[0, 0, j]
-                        r_eta_dot_d[r, k, 0, j] = des[1, 0, j]
-                    else:
-                        r_eta_d[r, k, i, j] = tru[0, i - 1, j]
-                        r_eta_dot_d[r, k, i, j] = tru[1, i - 1, j]
-            for f in range(F):
-                for q in range(10):
-                    r_hat[r, k, f, q] = xhat[f, q]
-        if bad_what < 0:
-            for f in range(F):
-                for q in range(10):
-                    if not np.isfinite(xhat[f, q]) and bad_what < 0:
-                        bad_what = N + f
-        if bad_what >= 0:
-            bad_k = k
-            break
-        # streaming metrics on the states at t_k (before the plant moves)
-        if S.metrics:
-            lc = s_change[pr, k]
-            for f in range(F):
-                for j in range(5):
-                    e[j] = eta[f + 1, j] - tru[0, f, j]
-                    e[5 + j] = ed[f + 1, j] - tru[1, f, j]
-                e[3] = wrap(e[3])
-                e[4] = wrap(e[4])
-                dx = xhat[f, 0] - leader[0]
-                dy = xhat[f, 1] - leader[1]
-                dz = xhat[f, 2] - leader[2]
-                d = math.sqrt(dx * dx + dy * dy + dz * dz)
-                accumulate(af, ai, offs, band, age_edges, S.first_after, dt, S.tol, b, f, k, e, d, fused[f],
-                           fused_at[f], lc, S.period)
-            for i in range(N):
-                for j in range(i + 1, N):
-                    dx = eta[i, 0] - eta[j, 0]
-                    dy = eta[i, 1] - eta[j, 1]
-                    dz = eta[i, 2] - eta[j, 2]
-                    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-                    min_sep[b, i] = min(min_sep[b, i], dist)
-                    min_sep[b, j] = min(min_sep[b, j], dist)
-            for i in range(N):
-                min_z[b, i] = min(min_z[b, i], eta[i, 2])
-        step = k + 1 < S.T
-        if PK.mode == 0:  # mode FL: u_lin applied exactly, nothing saturates
-            if step:
-                fl_advance(PK, pv, phase_b, base, tab, cr, prof, eta, ed, u, N, t, dt, rk3)
-            if r >= 0:
-                for i in range(N):
-                    r_sat[r, k, i] = False
+                    eta[0, j], ed[0, j], tau_s[0, j] = LD.eta0[g, j], LD.ed0[g, j], LD.tau_s[g, j]
+                    for c in range(W.shape[2]):
+                        W[0, j, c] = LD.W[g, j, c]
+            x, P, nu = X.x[b].copy(), X.P[b].copy(), X.nu[b].copy()
+            since, count = X.since[b].copy(), X.count[b].copy()
+            hist, flags, corr, predicted = X.hist[b].copy(), X.flags[b].copy(), X.corr[b].copy(), X.predicted[b].copy()
+            imm_x, imm_P, imm_nu, imm_mu = X.imm_x[b].copy(), X.imm_P[b].copy(), X.imm_nu[b].copy(), X.imm_mu[b].copy()
+            imm_old, imm_x0, imm_P0 = np.empty_like(imm_x), np.empty_like(imm_x), np.empty_like(imm_P)
+            interact = X.interact[b].copy()
+            # delivery (uuvgrukf.sim.delivery): the last slot fused, the saved chain states, the snapshot's validity
+            done, stamp_k, c_ok = X.done[b].copy(), X.stamp_k[b].copy(), X.c_ok[b].copy()
+            cx, cP, cnu, csince = X.cx[b].copy(), X.cP[b].copy(), X.cnu[b].copy(), X.csince[b].copy()
+            cix, ciP, cinu, cimu, cint = (X.cix[b].copy(), X.ciP[b].copy(), X.cinu[b].copy(), X.cimu[b].copy(),
+                                          X.cint[b].copy())
+            c_slot = X.c_slot[b]
+            gru_z, gru_need = IN.gru_z[b].copy(), IN.gru_need[b].copy()
+            phase_b, base, tv, ts = PA.phase[b], PA.cur_base[b].copy(), PA.tv[b].copy(), PA.ts[b].copy()
+            cr = PA.cur_rows[b]
+            code, mode = E.code[b], E.mode[b]
+            pr = S.plan_rows[b]
+            r = R.save_idx[b] if not lead else -1
+            bad_k, bad_what = -1, -1
+            kinematic = S.kinematic[pr]  # a kinematic replay: the leader is its plan
+            for k in range(k0, k1):
+                t = k * dt
+                kk = k - k0
+                if lead:
+                    if kinematic:
+                        for j in range(5):
+                            eta[0, j] = plan_eta[pr, k, j]
+                            ed[0, j] = plan_dot[pr, k, j]
                     for j in range(5):
-                        r_tau[r, k, i, j] = np.nan
-            continue
-        for i in range(N):
-            sat = thrust(PK, pv, eta[i], ed[i], u[i], tau_s[i], dt, tau, hw)
-            for j in range(5):
-                tau_s[i, j] = tau[j]
-            if step:
-                sat |= advance(PK, pv, phase_b, base, tab, cr, prof, tv[i], ts[i], eta[i], ed[i], u[i], tau_s[i], t, dt,
-                               hw, rk)
-            if S.metrics and sat:
-                sat_n[b, i] += 1
-            if r >= 0:
-                r_sat[r, k, i] = sat
+                        l_eta[g, kk, j] = eta[0, j]
+                        l_ed[g, kk, j] = ed[0, j]
+                else:
+                    for j in range(5):
+                        eta[0, j] = l_eta[g, kk, j]
+                        ed[0, j] = l_ed[g, kk, j]
+                    for j in range(5):
+                        leader[j] = eta[0, j]
+                        leader[5 + j] = ed[0, j]
+                    bc = broadcast[k]
+                    m = bindex[k]
+                    if bc:
+                        for q in range(10):
+                            sent[b, m, q] = leader[q]
+                        c_slot = m
+                    for f in range(F):
+                        out = xhat[f]
+                        if bc and comp and code >= KALMAN:  # the snapshot: the chain state before the broadcast step
+                            chain_save(ONE, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx, cP, cnu,
+                                       csince, cix, ciP, cinu, cimu, cint)
+                            c_ok[f] = True
+                        ev = -1  # the newest slot not yet fused that arrives now (sim.delivery.events)
+                        for mm in range(done[f] + 1, m + 1):
+                            if arrival[b, mm, f] == k:
+                                ev = mm
+                        fused[f] = False
+                        if ev < 0:  # the hot path, every step: follower_step's silent branch written out (inlined;
+                            # a call with this many arrays costs their reference counts, 2.6x the whole loop's time)
+                            if code == IDEAL:
+                                for q in range(10):
+                                    out[q] = leader[q]
+                            elif code == HOLD:
+                                for q in range(10):
+                                    out[q] = x[f, q]
+                            elif HAS_IMM and code == IMM:
+                                since[f] = imm_step(EL, K, imm_x[f], imm_P[f], imm_nu[f], imm_mu[f], imm_old[f],
+                                                    imm_x0[f], imm_P0[f], since[f], interact[f], k, off, off, packet,
+                                                    out, w, wm, M1, tmp)
+                                interact[f] = False
+                            else:
+                                since[f], count[f] = kalman_step(EL, K, code, mode, x[f], P[f], nu[f], since[f],
+                                                                 count[f], hist[f], flags[f], corr[f], predicted[f],
+                                                                 False, gru_z[f], k, False, False, packet, out, w, wm,
+                                                                 M1, tmp)
+                            continue
+                        km = bstep[ev]
+                        rx = received[b, km, f]
+                        for q in range(10):
+                            packet[q] = (sent[b, ev, q] + noise[b, ev, f if nf > 1 else 0, q] if has_noise
+                                         else sent[b, ev, q])
+                        # steps [j0, k]: the slot fused at step jf, silent steps around it. Hold, ideal, or the
+                        # naive fusion: the packet as measured now (j0 = jf = k). Else at its stamp: from the state
+                        # before step km (the broadcast step's snapshot), or after the newest fused stamp
+                        naive = code < KALMAN or not comp
+                        j0 = jf = k
+                        if not naive:
+                            jf = km
+                            if c_ok[f] and c_slot == ev:
+                                chain_load(ONE, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx, cP,
+                                           cnu, csince, cix, ciP, cinu, cimu, cint)
+                                j0 = km
+                            else:
+                                chain_load(ZERO, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx, cP,
+                                           cnu, csince, cix, ciP, cinu, cimu, cint)
+                                j0 = stamp_k[f] + 1
+                        for j in range(j0, k + 1):
+                            fuse = j == jf
+                            rj = rx and fuse
+                            if HAS_IMM and code == IMM:
+                                since[f] = imm_step(EL, K, imm_x[f], imm_P[f], imm_nu[f], imm_mu[f], imm_old[f],
+                                                    imm_x0[f], imm_P0[f], since[f], interact[f], j, fuse, rj, packet,
+                                                    out, w, wm, M1, tmp)
+                                interact[f] = fuse
+                            else:
+                                follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, corr,
+                                              predicted, gru_need[f], gru_z[f], j, fuse, rj, packet, leader, out, w,
+                                              wm, M1, tmp)
+                            if fuse and not naive:
+                                chain_save(ZERO, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx, cP,
+                                           cnu, csince, cix, ciP, cinu, cimu, cint)
+                                stamp_k[f] = km
+                        c_ok[f] = False
+                        done[f] = ev
+                        fused[f] = rx
+                        fused_at[f] = km
+                    if HAS_IMM and code == IMM and r >= 0:
+                        for f in range(F):
+                            for jj in range(K.n_modes):
+                                r_extra[r, k, f, jj] = imm_mu[f, jj]
                 for j in range(5):
-                    r_tau[r, k, i, j] = tau_s[i, j]
-    # write the row's state back
-    X.eta[b], X.eta_dot[b], X.W[b], X.tau[b] = eta, ed, W, tau_s
-    X.x[b], X.P[b], X.nu[b], X.since[b], X.count[b] = x, P, nu, since, count
-    X.hist[b], X.flags[b] = hist, flags
-    X.imm_x[b], X.imm_P[b], X.imm_nu[b], X.imm_mu[b] = imm_x, imm_P, imm_nu, imm_mu
-    X.interact[b] = interact
-    X.done[b], X.stamp_k[b], X.c_ok[b], X.c_slot[b] = done, stamp_k, c_ok, c_slot
-    X.cx[b], X.cP[b], X.cnu[b], X.csince[b] = cx, cP, cnu, csince
-    X.cix[b], X.ciP[b], X.cinu[b], X.cimu[b], X.cint[b] = cix, ciP, cinu, cimu, cint
-    if bad_k >= 0:
-        X.bad[b, 0], X.bad[b, 1] = bad_k, bad_what
+                    des[0, 0, j] = plan_eta[pr, k, j]
+                    des[1, 0, j] = plan_dot[pr, k, j]
+                    des[2, 0, j] = plan_ddot[pr, k, j]
+                    acc5[j] = des[2, 0, j]
+                if not lead:
+                    for f in range(F):
+                        o = offsets[f]
+                        follower_desired(xhat[f], o, acc5, des[0, f + 1], des[1, f + 1], des[2, f + 1])
+                        follower_desired(leader, o, acc5, tru[0, f], tru[1, f], tru[2, f])
+                if has_dk:
+                    wx, wy, wz, _, _, _ = current_vec(PK, base, tab, cr, t)
+                    for i in range(i_lo, i_hi):
+                        if PK.has_profile:
+                            gz = profile_at(prof, eta[i, 2])[0]
+                            current_disturbance(gz * wx, gz * wy, gz * wz, pv[CUR_GAINS], eta[i, 3], eta[i, 4], dk[i])
+                        else:
+                            current_disturbance(wx, wy, wz, pv[CUR_GAINS], eta[i, 3], eta[i, 4], dk[i])
+                if not lead:  # the leader's command, from its pass
+                    for j in range(5):
+                        u[0, j] = l_u[g, kk, j]
+                        if not np.isfinite(u[0, j]) and bad_what < 0:
+                            bad_what = 0
+                for i in range(i_lo, i_hi):
+                    control(C, W, eta, ed, des, dk, has_dk, u, i)
+                    for j in range(5):
+                        if not np.isfinite(u[i, j]) and bad_what < 0:
+                            bad_what = i
+                if lead:  # a non-finite leader fails its rows in their pass, at this step
+                    for j in range(5):
+                        l_u[g, kk, j] = u[0, j]
+                    bad_what = -1
+                if r >= 0:
+                    for i in range(N):
+                        for j in range(5):
+                            r_eta[r, k, i, j] = eta[i, j]
+                            r_eta_dot[r, k, i, j] = ed[i, j]
+                            r_u[r, k, i, j] = u[i, j]
+                            if i == 0:
+                                r_eta_d[r, k, 0, j] = des[0, 0, j]
+                                r_eta_dot_d[r, k, 0, j] = des[1, 0, j]
+                            else:
+                                r_eta_d[r, k, i, j] = tru[0, i - 1, j]
+                                r_eta_dot_d[r, k, i, j] = tru[1, i - 1, j]
+                    for f in range(F):
+                        for q in range(10):
+                            r_hat[r, k, f, q] = xhat[f, q]
+                if bad_what < 0 and not lead:
+                    for f in range(F):
+                        for q in range(10):
+                            if not np.isfinite(xhat[f, q]) and bad_what < 0:
+                                bad_what = N + f
+                if bad_what >= 0:
+                    bad_k = k
+                    break
+                # streaming metrics on the states at t_k (before the plant moves)
+                if S.metrics and not lead:
+                    lc = s_change[pr, k]
+                    for f in range(F):
+                        for j in range(5):
+                            e[j] = eta[f + 1, j] - tru[0, f, j]
+                            e[5 + j] = ed[f + 1, j] - tru[1, f, j]
+                        e[3] = wrap(e[3])
+                        e[4] = wrap(e[4])
+                        dx = xhat[f, 0] - leader[0]
+                        dy = xhat[f, 1] - leader[1]
+                        dz = xhat[f, 2] - leader[2]
+                        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                        accumulate(af, ai, offs, band, age_edges, S.first_after, dt, S.tol, b, f, k, e, d, fused[f],
+                                   fused_at[f], lc, S.period)
+                    for i in range(N):
+                        for j in range(i + 1, N):
+                            dx = eta[i, 0] - eta[j, 0]
+                            dy = eta[i, 1] - eta[j, 1]
+                            dz = eta[i, 2] - eta[j, 2]
+                            dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+                            min_sep[b, i] = min(min_sep[b, i], dist)
+                            min_sep[b, j] = min(min_sep[b, j], dist)
+                    for i in range(N):
+                        min_z[b, i] = min(min_z[b, i], eta[i, 2])
+                step = k + 1 < S.T
+                if FL:  # mode FL: u_lin applied exactly, nothing saturates
+                    if step:
+                        fl_advance(PK, pv, phase_b, base, tab, cr, prof, eta, ed, u, i_lo, i_hi, t, dt, rk3)
+                    if r >= 0:
+                        for i in range(N):
+                            r_sat[r, k, i] = False
+                            for j in range(5):
+                                r_tau[r, k, i, j] = np.nan
+                    continue
+                if not lead:  # the leader's thrust and limits, from its pass
+                    sat = l_sat[g, kk]
+                    for j in range(5):
+                        tau_s[0, j] = l_tau[g, kk, j]
+                    if S.metrics and sat:
+                        sat_n[b, 0] += 1
+                    if r >= 0:
+                        r_sat[r, k, 0] = sat
+                        for j in range(5):
+                            r_tau[r, k, 0, j] = tau_s[0, j]
+                for i in range(i_lo, i_hi):
+                    sat = thrust(PK, pv, eta[i], ed[i], u[i], tau_s[i], dt, tau, hw)
+                    for j in range(5):
+                        tau_s[i, j] = tau[j]
+                    if step:
+                        sat |= advance(PK, pv, phase_b, base, tab, cr, prof, tv[i], ts[i], eta[i], ed[i], u[i],
+                                       tau_s[i], t, dt, hw, rk)
+                    if lead:
+                        l_sat[g, kk] = sat
+                        for j in range(5):
+                            l_tau[g, kk, j] = tau_s[0, j]
+                        continue
+                    if S.metrics and sat:
+                        sat_n[b, i] += 1
+                    if r >= 0:
+                        r_sat[r, k, i] = sat
+                        for j in range(5):
+                            r_tau[r, k, i, j] = tau_s[i, j]
+            if lead:  # the state at k1 ends the tables and is carried to the next stretch
+                for j in range(5):
+                    l_eta[g, k1 - k0, j] = eta[0, j]
+                    l_ed[g, k1 - k0, j] = ed[0, j]
+                    LD.eta0[g, j], LD.ed0[g, j], LD.tau_s[g, j] = eta[0, j], ed[0, j], tau_s[0, j]
+                    for c in range(W.shape[2]):
+                        LD.W[g, j, c] = W[0, j, c]
+                continue
+            if bad_k < 0:  # the leader at k1 (a failed row keeps it at the failing step)
+                for j in range(5):
+                    eta[0, j] = l_eta[g, k1 - k0, j]
+                    ed[0, j] = l_ed[g, k1 - k0, j]
+            for j in range(5):
+                tau_s[0, j] = LD.tau_s[g, j]
+                for c in range(W.shape[2]):
+                    W[0, j, c] = LD.W[g, j, c]
+            # write the row's state back
+            X.eta[b], X.eta_dot[b], X.W[b], X.tau[b] = eta, ed, W, tau_s
+            X.x[b], X.P[b], X.nu[b], X.since[b], X.count[b] = x, P, nu, since, count
+            X.hist[b], X.flags[b] = hist, flags
+            X.imm_x[b], X.imm_P[b], X.imm_nu[b], X.imm_mu[b] = imm_x, imm_P, imm_nu, imm_mu
+            X.interact[b] = interact
+            X.done[b], X.stamp_k[b], X.c_ok[b], X.c_slot[b] = done, stamp_k, c_ok, c_slot
+            X.cx[b], X.cP[b], X.cnu[b], X.csince[b] = cx, cP, cnu, csince
+            X.cix[b], X.ciP[b], X.cinu[b], X.cimu[b], X.cint[b] = cix, ciP, cinu, cimu, cint
+            if bad_k >= 0:
+                X.bad[b, 0], X.bad[b, 1] = bad_k, bad_what
 
-
-@njit(**JIT)
-def run_steps(k0, k1, b0, b1, S, C, PK, PA, E, K, X, IN, A, R):
-    """Steps [k0, k1) of rows [b0, b1) that have not failed (``X.bad[b, 0] < 0``). Releases the GIL: the driver
-    runs one contiguous block of rows per thread."""
-    for b in range(b0, b1):
-        if X.bad[b, 0] < 0:
-            run_row(b, k0, k1, S, C, PK, PA, E, K, X, IN, A, R)
+    return run
