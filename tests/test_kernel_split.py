@@ -1,0 +1,88 @@
+"""The compiled loop's split (issue 22): a configuration compiles only the plant and estimators it runs, and a
+leader shared by the rows of one episode is the same bits as a leader simulated per row."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.test_backends import RECORDED, config
+from uuvgrukf.config import ChannelConfig, LeaderMode, ScenarioKind
+from uuvgrukf.sim import fast
+from uuvgrukf.stages import evaluate
+
+pytest.importorskip("numba")
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_shared_leader_equals_the_leader_simulated_per_row(monkeypatch):
+    """Three estimators x two episodes of drawn lawnmower legs: two leaders simulated, not six; every record,
+    extra and metric equal bit for bit to one leader per row."""
+    cfg = config(40.0, names=["ideal", "hold", "kf"], channel=ChannelConfig(loss_rate=0.3, noise=[0.5, 0.01, 0.05,
+                                                                                                  0.005]))
+    cfg = replace(cfg, scenario=replace(cfg.scenario, kind=ScenarioKind.lawnmower),
+                  evaluate=replace(cfg.evaluate, leader=LeaderMode.drawn))
+    groups = []
+    original = fast.Prepared.leader_groups
+
+    def counted(self):
+        group, first = original(self)
+        groups.append((self.B, first.size))
+        return group, first
+
+    monkeypatch.setattr(fast.Prepared, "leader_groups", counted)
+    shared = evaluate.simulate(cfg, show_progress=False)[0]
+    monkeypatch.setattr(fast, "SHARE_LEADER", False)
+    per_row = evaluate.simulate(cfg, show_progress=False)[0]
+    assert groups == [(6, 2), (6, 6)]  # the paper's nominal episodes would share one leader: the same inputs
+    for name in RECORDED:
+        np.testing.assert_array_equal(getattr(shared, name), getattr(per_row, name), err_msg=name)
+    assert set(shared.metrics) == set(per_row.metrics)
+    for name, value in per_row.metrics.items():
+        np.testing.assert_array_equal(shared.metrics[name], value, err_msg=name)
+
+
+def test_leader_tables_cut_stretches_without_changing_a_bit(monkeypatch):
+    """A leader-table budget of a few steps cuts the run into many stretches: the same numbers."""
+    cfg = config(20.0, names=["hold", "kf"], episodes=1, channel=ChannelConfig(loss_rate=0.3))
+    whole = evaluate.simulate(cfg, show_progress=False)[0]
+    monkeypatch.setattr(fast, "LEAD_BYTES", 7 * 8 * 21)  # 7 steps per stretch for one group
+    cut = evaluate.simulate(cfg, show_progress=False)[0]
+    for name in RECORDED:
+        np.testing.assert_array_equal(getattr(cut, name), getattr(whole, name), err_msg=name)
+
+
+PROBE = """
+import json
+from dataclasses import replace
+from uuvgrukf.config import Config, EvaluateConfig
+from uuvgrukf.sim import kernels_nb as K
+from uuvgrukf.stages.evaluate import simulate
+c = Config()
+c = replace(c, scenario=replace(c.scenario, duration_s=2.0),
+            evaluate=replace(EvaluateConfig(), estimators=["ideal", "hold", "kf"], episodes=1, progress=False))
+simulate(c, show_progress=False)
+print(json.dumps({n: len(getattr(K, n).signatures) for n in
+                  ("imm_step", "log_likelihood", "advance", "thrust", "hydro_accel", "fl_advance", "kf_update")}))
+"""
+
+
+def test_a_configuration_compiles_only_the_plant_and_estimators_it_runs(tmp_path):
+    """plant=fl without an IMM row, compiled from an empty cache in a fresh process: the IMM's and the hydro
+    plant's functions are never typed (numba compiles a callee when it types the call), while the FL plant and
+    the Kalman update are."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    out = subprocess.run([sys.executable, "-c", PROBE], cwd=ROOT, env=env, check=True, capture_output=True,
+                         text=True)
+    compiled = json.loads(out.stdout.strip().splitlines()[-1])
+    assert compiled["fl_advance"] >= 1 and compiled["kf_update"] >= 1, compiled
+    for name in ("imm_step", "log_likelihood", "advance", "thrust", "hydro_accel"):
+        assert compiled[name] == 0, (name, compiled)
