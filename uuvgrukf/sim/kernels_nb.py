@@ -65,7 +65,7 @@ def nu_from_state(x, out):
     out[4] = x[9] * ct
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def ned_rate(w, ie, nu, io):
     """``kinematics.body_to_ned`` of the eta in row ``ie`` of ``w`` with nu held, into row ``io``."""
     ct, st, cp, sp = math.cos(w[ie, 3]), math.sin(w[ie, 3]), math.cos(w[ie, 4]), math.sin(w[ie, 4])
@@ -107,7 +107,8 @@ def kinematic_mean(x, nu, horizon, substeps, out, w):
 def mean(x, nu, trans, dt, out, w):
     """The mean transition of ``kalman.mean_transition``: Variant B (kinematic) or Variant A (x <- A x)."""
     if trans == T_KIN:
-        kinematic_mean(x, nu, dt, 1, out, w)
+        one = trans - trans + 1  # a runtime 1: a literal argument compiles kinematic_mean once per value
+        kinematic_mean(x, nu, dt, one, out, w)
     else:
         for j in range(5):
             out[j] = x[j] + dt * x[5 + j]
@@ -332,7 +333,7 @@ def current_disturbance(vx, vy, vz, gains, th, ps, out):
     out[4] = 0.0
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def control(C, W, eta, ed, des, dk, has_dk, u, i):
     """``controller.control_step`` for vehicle i: u_lin into ``u[i]``, ``W[i] (5, m)`` updated in place;
     ``des (3, N, 5)`` = (eta_d, eta_dot_d, eta_ddot_d). Indexes rows, no views (the hot loop)."""
@@ -561,7 +562,7 @@ def fl_terms(K, phase, base, tab, cr, t):
     return math.sin(arg), math.cos(arg), vx, vy, vz
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def fl_accel_rows(K, pv, sa, ca, cx, cy, cz, prof, u, i, rk, ie, iv, io):
     """``plant.acceleration`` (mode FL) of vehicle i into ``rk[i, io]`` for the stage state (rk[i, ie],
     rk[i, iv]): u_lin + Delta(v, t) + d(eta, t) in the current (cx, cy, cz) (times the profile's factor at the
