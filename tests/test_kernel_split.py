@@ -86,3 +86,18 @@ def test_a_configuration_compiles_only_the_plant_and_estimators_it_runs(tmp_path
     assert compiled["fl_advance"] >= 1 and compiled["kf_update"] >= 1, compiled
     for name in ("imm_step", "log_likelihood", "advance", "thrust", "hydro_accel"):
         assert compiled[name] == 0, (name, compiled)
+
+
+def test_a_second_block_of_a_family_is_refused_not_overwritten():
+    """The kernel holds one Kalman parameter set: two Kalman-family blocks with different Q run in numpy (the
+    evaluate stage falls back, saying why) instead of the second's Q silently serving both."""
+    from uuvgrukf.estimators.base import Stacked
+    from uuvgrukf.estimators.registry import build_estimator
+
+    cfg = config(10.0, names=["kf"], episodes=1)
+    loose = replace(cfg, kalman=replace(cfg.kalman, q=[10 * v for v in cfg.kalman.q]))
+    a = build_estimator(cfg, ["kf"], 1, None).blocks[0][0]
+    b = build_estimator(loose, ["kf"], 1, None).blocks[0][0]
+    assert fast.supports(Stacked([(a, np.arange(1))])) is None
+    why = fast.supports(Stacked([(a, np.arange(1)), (b, np.arange(1, 2))]))
+    assert why is not None and "two KalmanFamily blocks" in why

@@ -83,6 +83,17 @@ def supports(estimator) -> str | None:
             return "kalman.backend=filterpy (the oracle) runs in Python only"
         if not isinstance(est, Ideal | Hold | KalmanFamily | ResidualFamily | IMM):
             return f"estimator {type(est).__name__} has no compiled version"
+    # the kernel holds one parameter set per family (Q, R, transition, history length) and one coasting limit: a
+    # second block of a family, or two limits, would silently take the other's
+    families = [type(est).__name__ for est, _ in _blocks(estimator) if isinstance(est, KalmanFamily | ResidualFamily
+                                                                                    | IMM)]
+    twice = sorted({f for f in families if families.count(f) > 1})
+    if twice:
+        return f"two {twice[0]} blocks (the compiled loop holds one parameter set per estimator family)"
+    coasts = {est.max_coast_steps for est, _ in _blocks(estimator) if isinstance(est, KalmanFamily | ResidualFamily
+                                                                                 | IMM)}
+    if len(coasts) > 1:
+        return "blocks with different coasting limits (the compiled loop holds one)"
     return None
 
 

@@ -1177,7 +1177,13 @@ def _make_kernel(FL, HAS_IMM):  # noqa: N803 (compile-time constants of the clos
                     for f in range(F):
                         o = offsets[f]
                         follower_desired(xhat[f], o, acc5, des[0, f + 1], des[1, f + 1], des[2, f + 1])
-                        follower_desired(leader, o, acc5, tru[0, f], tru[1, f], tru[2, f])
+                        if code == IDEAL:  # X_hat is the leader: the same numbers
+                            for j in range(5):
+                                tru[0, f, j] = des[0, f + 1, j]
+                                tru[1, f, j] = des[1, f + 1, j]
+                                tru[2, f, j] = des[2, f + 1, j]
+                        else:
+                            follower_desired(leader, o, acc5, tru[0, f], tru[1, f], tru[2, f])
                 if has_dk:
                     wx, wy, wz, _, _, _ = current_vec(PK, base, tab, cr, t)
                     for i in range(i_lo, i_hi):
