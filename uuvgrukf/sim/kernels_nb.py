@@ -77,7 +77,7 @@ def ned_rate(w, ie, nu, io):
     w[io, 4] = nu[4] / ct
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def kinematic_mean(x, nu, horizon, substeps, out, w):
     """``kalman.propagate_mean_kinematic``: RK4 of eta_dot = J(eta) nu over ``horizon`` in ``substeps`` steps,
     then eta_dot = J(eta) nu. ``x (10,) -> out (10,)``; ``w (6, 5)`` scratch rows: 0 eta, 1-4 k1-k4, 5 stage."""
@@ -103,7 +103,7 @@ def kinematic_mean(x, nu, horizon, substeps, out, w):
         out[5 + j] = w[1, j]
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def mean(x, nu, trans, dt, out, w):
     """The mean transition of ``kalman.mean_transition``: Variant B (kinematic) or Variant A (x <- A x)."""
     if trans == T_KIN:
@@ -117,7 +117,7 @@ def mean(x, nu, trans, dt, out, w):
 
 # ---------------------------------------------------------------- Kalman filter (kernels/kalman.py)
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def predict_cov(P, dt, Q, M1):
     """P <- A P A^T + Q (``kalman.predict_covariance``) with A = [[I, dt I], [0, I]], in place; M1 scratch."""
     for i in range(10):
@@ -979,7 +979,7 @@ def kernel(fl: bool, imm: bool):
 _KERNELS: dict = {}
 
 
-def _make_kernel(FL, HAS_IMM):  # noqa: N803 (compile-time constants of the closure: numba prunes their branches)
+def _make_kernel(FL, HAS_IMM):
     @njit(**JIT)
     def run(part, k0, k1, rows, b0, b1, S, C, PK, PA, E, K, X, IN, A, R, LD):
         """Steps [k0, k1) of rows ``rows[b0:b1]``. ``part`` LEADER: the leader of each group of rows that share one
@@ -993,8 +993,8 @@ def _make_kernel(FL, HAS_IMM):  # noqa: N803 (compile-time constants of the clos
         i_lo = 0 if lead else 1  # the vehicles this pass moves: [i_lo, i_hi)
         i_hi = 1 if lead else N
         # a runtime 0, 1 and False: a literal argument would compile a callee once per value
-        ZERO = k0 - k0  # noqa: N806
-        ONE = ZERO + 1  # noqa: N806
+        ZERO = k0 - k0
+        ONE = ZERO + 1
         off = ZERO > 0
         comp = K.compensate
         has_noise = IN.noise.shape[0] > 0
