@@ -101,3 +101,25 @@ def test_a_second_block_of_a_family_is_refused_not_overwritten():
     assert fast.supports(Stacked([(a, np.arange(1))])) is None
     why = fast.supports(Stacked([(a, np.arange(1)), (b, np.arange(1, 2))]))
     assert why is not None and "two KalmanFamily blocks" in why
+
+
+def test_rows_without_stops_on_their_own_thread_change_no_bit(monkeypatch):
+    """GRU rows stop at every broadcast; hold and kf rows run each span on a pool thread meanwhile (two threads),
+    or everything runs on one thread: the same numbers, and the same predictor calls."""
+    from tests.test_backends import Extrapolating, gru_config
+    from uuvgrukf import runtime
+
+    cfg = gru_config(["hold", "kf", "gru", "gru_kf"], channel=ChannelConfig(loss_rate=0.4))
+    runs = {}
+    for threads in (2, 1):
+        monkeypatch.setattr(runtime, "_threads", threads)
+        predictor = Extrapolating()
+        runs[threads] = evaluate.simulate(cfg, show_progress=False, predictor=predictor)[0], predictor.calls
+    (two, two_calls), (one, one_calls) = runs[2], runs[1]
+    assert len(two_calls) == len(one_calls) > 0
+    for a, b in zip(two_calls, one_calls, strict=True):
+        np.testing.assert_array_equal(a, b)
+    for name in RECORDED:
+        np.testing.assert_array_equal(getattr(two, name), getattr(one, name), err_msg=name)
+    for name, value in one.metrics.items():
+        np.testing.assert_array_equal(two.metrics[name], value, err_msg=name)

@@ -333,20 +333,22 @@ class Prepared:
 
     def before_events(self, k: int) -> None:
         """Predictions for every follower that fuses a lost slot at step k (one predictor call per family), from its
-        history (unchanged since the last fused slot) and its coasting counter at the slot's stamp."""
-        st, inp, F = self.state, self.inputs, self.F
-        ev, slot = events(inp.arrival[:, :, :F], st.done[:, :F], int(inp.bindex[k]), k)
-        k_m = inp.bstep[np.maximum(slot, 0)]  # (B, F)
-        rx_all = np.take_along_axis(inp.received, k_m[:, None, :], 1)[:, 0]  # received[b, k_m[b, f], f]
+        history (unchanged since the last fused slot) and its coasting counter at the slot's stamp. Reads and
+        writes only the GRU rows (the others may be running on another thread, :meth:`run`)."""
+        st, inp, F, hr = self.state, self.inputs, self.F, self.hook_rows
+        ev, slot = events(inp.arrival[hr, :, :F], st.done[hr, :F], int(inp.bindex[k]), k)
+        k_m = inp.bstep[np.maximum(slot, 0)]  # (rows, F)
+        rx_all = inp.received[hr[:, None], k_m, np.arange(F)]  # received[b, k_m[b, f], f]
         # the step the slot is fused at, and the coasting counter there (since counts from 1 at each step >= 1)
         k_f = k_m if self.est_k.compensate else np.full_like(k_m, k)
-        since_at = st.since[:, :F] + 1 - (k - k_f)
+        since_at = st.since[hr, :F] + 1 - (k - k_f)
         for kind, est, rows in self.hooks:
-            E, rx, kf = ev[rows], rx_all[rows], k_f[rows]
+            at = np.searchsorted(hr, rows)
+            E, rx, kf = ev[at], rx_all[at], k_f[at]
             if kind == "kalman":
                 need = E & ~rx & (st.count[rows, :F] >= est.L) & (est.is_gru | est.is_gru_kf)
                 if est.max_coast_steps is not None:
-                    need &= ~((kf >= 1) & (since_at[rows] > est.max_coast_steps))
+                    need &= ~((kf >= 1) & (since_at[at] > est.max_coast_steps))
                 need &= st.bad[rows, 0][:, None] < 0
                 z = np.zeros(need.shape + (10,))
                 if need.any():
@@ -386,12 +388,14 @@ class Prepared:
     def run(self, progress: Callable[[int], None] | None = None) -> float:
         """The whole rollout; returns the seconds spent in the first (compiling) call.
 
-        The kernel runs in stretches between stops: every broadcast when the link decides there (acoustic) or a
-        GRU row exists, and every step where some follower fuses a slot when a GRU row exists (the predictions
-        are made there, before the step); otherwise twenty stretches, for the progress bar, or more where the
-        leader tables need it (:data:`LEAD_BYTES`). Each stretch is two passes: the shared leaders, then every
-        row's followers."""
-        T = self.T
+        Spans of at most :data:`LEAD_BYTES` of leader tables (usually the whole run): the shared leaders first,
+        then the followers of every row in stretches between stops: every broadcast when the link decides there
+        (acoustic, a shared medium) or a GRU row exists, every step where some follower fuses a slot when a GRU row
+        exists (the predictions are made there, before the step); otherwise twenty stretches, for the progress
+        bar. Where GRU rows stop at every broadcast and no link decides, the other rows need no stop: they run
+        the whole span on the pool's threads while this thread takes the GRU rows from stop to stop (their
+        predictions are serial), so that two threads help."""
+        T, B = self.T, self.B
         kern = nb.kernel(self.plant_k.mode == 0, bool((self.est.code == nb.IMM).any()))
         group, first = self.leader_groups()
         G = first.size
@@ -399,46 +403,69 @@ class Prepared:
         lead = self._lead(group, first, span)
         args = (self.sim, self.ctrl, self.plant_k, self.plant_a, self.est, self.est_k, self.state, self.inputs,
                 self.acc, self.rec, lead)
-        bsteps = [int(k) for k in self.inputs.bstep]
-        stops = {0, T, *range(0, T, max(1, T // 20)), *range(0, T, span)}
+        stops = {0, T, *range(0, T, span)}
+        if not self.hooks:
+            stops.update(range(0, T, max(1, T // 20)))
         if self.hooks or self.decides:
-            stops.update(bsteps)
+            stops.update(int(k) for k in self.inputs.bstep)
         if self.hooks:
             stops.update(int(a) for a in np.unique(self.inputs.arrival) if a < T)
         heap = sorted(stops)
         from uuvgrukf.runtime import loop_threads
 
-        n = loop_threads(self.B)
-        rows = np.arange(self.B, dtype=np.int64)
-        passes = ((nb.LEADER, first, row_blocks(G, n)), (nb.FOLLOWERS, rows, row_blocks(self.B, n)))
+        n = loop_threads(B)
+        rows = np.arange(B, dtype=np.int64)
+        hooked = np.zeros(B, bool)
+        for _, _, r in self.hooks:
+            hooked[r] = True
+        self.hook_rows = np.flatnonzero(hooked).astype(np.int64)
+        free = np.flatnonzero(~hooked).astype(np.int64) if self.hooks and not self.decides else rows[:0]
+        stepped = self.hook_rows if free.size else rows  # the rows taken from stop to stop
         t0 = time.perf_counter()
-        kern(nb.LEADER, 0, 0, first, 0, 0, *args)  # an empty range: compiles, or loads numba's cache (uuvgrukf.sim)
+        kern(nb.LEADER, 0, 0, 0, first, 0, 0, *args)  # an empty range: compiles, or loads numba's cache
         compile_s = time.perf_counter() - t0
-        pool = ThreadPoolExecutor(n) if n > 1 and self.B > 1 else None
+        pool = ThreadPoolExecutor(n) if n > 1 and B > 1 else None
+
+        def blocks(which, k0, k1, lk0, part=nb.FOLLOWERS, threads=n, queued=True):
+            """Run rows ``which`` over [k0, k1) here (one thread) or on the pool: :func:`row_blocks` for
+            ``threads``, or exactly ``threads`` equal blocks (``queued=False``: they hold that many of the pool's
+            threads, the rest stay free); returns their futures."""
+            if pool is None or which.size < 2 or (threads < 2 and queued):
+                kern(part, k0, k1, lk0, which, 0, which.size, *args)
+                return []
+            parts = (row_blocks(which.size, threads) if queued else
+                     list(itertools.pairwise(np.linspace(0, which.size, min(threads, which.size) + 1).astype(int))))
+            return [pool.submit(kern, part, k0, k1, lk0, which, int(b0), int(b1), *args) for b0, b1 in parts]
+
+        n_free = max(1, n // 2)  # threads for the rows without stops, when GRU rows stop
         try:
             a = heapq.heappop(heap)
             while a < T:
-                if self.decides and self.inputs.broadcast[a]:
-                    self.decide(a)
+                s0, s1 = a, min(T, a + span)
+                for fut in blocks(first, s0, s1, s0, nb.LEADER):
+                    fut.result()
+                # the rows without stops hold n // 2 of the threads for the span; the GRU rows take the rest
+                background = blocks(free, s0, s1, s0, threads=n_free, queued=False) if free.size else []
+                while a < s1:
+                    if self.decides and self.inputs.broadcast[a]:
+                        self.decide(a)
+                        if self.hooks:
+                            m = int(self.inputs.bindex[a])
+                            for s in np.unique(self.inputs.arrival[:, m, :self.F]):
+                                if a < s < T:
+                                    heapq.heappush(heap, int(s))
                     if self.hooks:
-                        m = int(self.inputs.bindex[a])
-                        for s in np.unique(self.inputs.arrival[:, m, :self.F]):
-                            if a < s < T:
-                                heapq.heappush(heap, int(s))
-                if self.hooks:
-                    self.before_events(a)
-                while heap[0] <= a:
-                    heapq.heappop(heap)
-                b = heap[0]
-                for part, which, blocks in passes:
-                    if pool is None or len(blocks) == 1:
-                        kern(part, a, b, which, 0, which.size, *args)
-                    else:
-                        list(pool.map(lambda blk, a=a, b=b, part=part, which=which: kern(part, a, b, which, blk[0],
-                                                                                          blk[1], *args), blocks))
-                if progress is not None:
-                    progress(b)
-                a = heapq.heappop(heap)
+                        self.before_events(a)
+                    while heap[0] <= a:
+                        heapq.heappop(heap)
+                    b = heap[0]
+                    for fut in blocks(stepped, a, b, s0, threads=n - n_free if free.size else n):
+                        fut.result()
+                    if progress is not None:
+                        progress(b)
+                    a = heapq.heappop(heap)
+                for fut in background:
+                    fut.result()
         finally:
             if pool is not None:
                 pool.shutdown()

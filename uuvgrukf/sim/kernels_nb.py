@@ -981,12 +981,12 @@ _KERNELS: dict = {}
 
 def _make_kernel(FL, HAS_IMM):
     @njit(**JIT)
-    def run(part, k0, k1, rows, b0, b1, S, C, PK, PA, E, K, X, IN, A, R, LD):
-        """Steps [k0, k1) of rows ``rows[b0:b1]``. ``part`` LEADER: the leader of each group of rows that share one
-        (``LD.group``; ``rows`` one row per group), from the group's carried state into the tables of ``LD``;
-        FOLLOWERS: every row that has not failed (``X.bad[b, 0] < 0``), its leader read from those tables, on
-        row-local copies of its state, written back at the end. Releases the GIL: the driver runs one block of
-        rows per thread."""
+    def run(part, k0, k1, lk0, rows, b0, b1, S, C, PK, PA, E, K, X, IN, A, R, LD):
+        """Steps [k0, k1) of rows ``rows[b0:b1]``; the leader tables of ``LD`` start at step ``lk0``. ``part``
+        LEADER: the leader of each group of rows that share one (``LD.group``; ``rows`` one row per group), from the
+        group's carried state into the tables (k0 = lk0); FOLLOWERS: every row that has not failed
+        (``X.bad[b, 0] < 0``), its leader read from the tables, on row-local copies of its state, written back at
+        the end. Releases the GIL: the driver runs one block of rows per thread."""
         lead = part == LEADER
         N, F, dt = S.N, S.F, S.dt
         Fm = max(F, 1)
@@ -1072,7 +1072,7 @@ def _make_kernel(FL, HAS_IMM):
             kinematic = S.kinematic[pr]  # a kinematic replay: the leader is its plan
             for k in range(k0, k1):
                 t = k * dt
-                kk = k - k0
+                kk = k - lk0  # the leader tables start at step lk0
                 if lead:
                     if kinematic:
                         for j in range(5):
@@ -1294,16 +1294,16 @@ def _make_kernel(FL, HAS_IMM):
                             r_tau[r, k, i, j] = tau_s[i, j]
             if lead:  # the state at k1 ends the tables and is carried to the next stretch
                 for j in range(5):
-                    l_eta[g, k1 - k0, j] = eta[0, j]
-                    l_ed[g, k1 - k0, j] = ed[0, j]
+                    l_eta[g, k1 - lk0, j] = eta[0, j]
+                    l_ed[g, k1 - lk0, j] = ed[0, j]
                     LD.eta0[g, j], LD.ed0[g, j], LD.tau_s[g, j] = eta[0, j], ed[0, j], tau_s[0, j]
                     for c in range(W.shape[2]):
                         LD.W[g, j, c] = W[0, j, c]
                 continue
             if bad_k < 0:  # the leader at k1 (a failed row keeps it at the failing step)
                 for j in range(5):
-                    eta[0, j] = l_eta[g, k1 - k0, j]
-                    ed[0, j] = l_ed[g, k1 - k0, j]
+                    eta[0, j] = l_eta[g, k1 - lk0, j]
+                    ed[0, j] = l_ed[g, k1 - lk0, j]
             for j in range(5):
                 tau_s[0, j] = LD.tau_s[g, j]
                 for c in range(W.shape[2]):
