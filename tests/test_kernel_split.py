@@ -75,6 +75,7 @@ print(json.dumps({n: len(getattr(K, n).signatures) for n in
 """
 
 
+@pytest.mark.kernel_free
 def test_a_configuration_compiles_only_the_plant_and_estimators_it_runs(tmp_path):
     """plant=fl without an IMM row, compiled from an empty cache in a fresh process: the IMM's and the hydro
     plant's functions are never typed (numba compiles a callee when it types the call), while the FL plant and
