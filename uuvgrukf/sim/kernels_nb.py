@@ -77,7 +77,7 @@ def ned_rate(w, ie, nu, io):
     w[io, 4] = nu[4] / ct
 
 
-@njit(inline="always", **JIT)
+@njit(**JIT)
 def kinematic_mean(x, nu, horizon, substeps, out, w):
     """``kalman.propagate_mean_kinematic``: RK4 of eta_dot = J(eta) nu over ``horizon`` in ``substeps`` steps,
     then eta_dot = J(eta) nu. ``x (10,) -> out (10,)``; ``w (6, 5)`` scratch rows: 0 eta, 1-4 k1-k4, 5 stage."""
@@ -103,7 +103,7 @@ def kinematic_mean(x, nu, horizon, substeps, out, w):
         out[5 + j] = w[1, j]
 
 
-@njit(inline="always", **JIT)
+@njit(**JIT)
 def mean(x, nu, trans, dt, out, w):
     """The mean transition of ``kalman.mean_transition``: Variant B (kinematic) or Variant A (x <- A x)."""
     if trans == T_KIN:
@@ -117,7 +117,7 @@ def mean(x, nu, trans, dt, out, w):
 
 # ---------------------------------------------------------------- Kalman filter (kernels/kalman.py)
 
-@njit(inline="always", **JIT)
+@njit(**JIT)
 def predict_cov(P, dt, Q, M1):
     """P <- A P A^T + Q (``kalman.predict_covariance``) with A = [[I, dt I], [0, I]], in place; M1 scratch."""
     for i in range(10):
@@ -249,7 +249,7 @@ def log_likelihood(x, P, z, R, w):
 
 # ---------------------------------------------------------------- formation, current, controller
 
-@njit(inline="always", **JIT)
+@njit(**JIT)
 def follower_desired(X, off, acc, d_eta, d_dot, d_ddot):
     """``formation.follower_desired`` for one follower: leader state ``X (10,)``, offset ``(3,)``, the leader's
     acceleration ``acc (5,)`` -> desired (eta, eta_dot, eta_ddot), ``(5,)`` each. A stopped leader (every rate
@@ -282,7 +282,7 @@ def follower_desired(X, off, acc, d_eta, d_dot, d_ddot):
         d_ddot[j] = (acc[j] if moving else 0.0) + 0.0
 
 
-@njit(inline="always", **JIT)
+@njit(**JIT)
 def current_vec(K, base, tab, cr, t):
     """``current.current_ned`` and ``current.current_rate`` of one row at time t: (V_c^n, dV_c^n/dt), six scalars.
     The paper's V (1 + eps sin(omega t)) [...] (MATH Eq. 3, ``base`` = V [...]), or row ``cr`` of a Gauss-Markov
@@ -301,7 +301,7 @@ def current_vec(K, base, tab, cr, t):
     return fac * base[0], fac * base[1], fac * base[2], rate * base[0], rate * base[1], rate * base[2]
 
 
-@njit(inline="always", **JIT)
+@njit(**JIT)
 def profile_at(prof, z):
     """``current.profile_factor`` at depth z: (f(z), df/dz) of the profile ``prof (2, P)`` (depths, factors)."""
     n = prof.shape[1]
@@ -316,7 +316,7 @@ def profile_at(prof, z):
     return prof[1, j] + slope * (z - prof[0, j]), slope
 
 
-@njit(inline="always", **JIT)
+@njit(**JIT)
 def current_disturbance(vx, vy, vz, gains, th, ps, out):
     """``current.disturbance`` for one vehicle in the current V_c^n = (vx, vy, vz): d = [J1 K_c J1^T V_c^n; 0; 0]."""
     ct, st, cp, sp = math.cos(th), math.sin(th), math.cos(ps), math.sin(ps)
@@ -333,7 +333,7 @@ def current_disturbance(vx, vy, vz, gains, th, ps, out):
     out[4] = 0.0
 
 
-@njit(inline="always", **JIT)
+@njit(**JIT)
 def control(C, W, eta, ed, des, dk, has_dk, u, i):
     """``controller.control_step`` for vehicle i: u_lin into ``u[i]``, ``W[i] (5, m)`` updated in place;
     ``des (3, N, 5)`` = (eta_d, eta_dot_d, eta_ddot_d). Indexes rows, no views (the hot loop)."""
