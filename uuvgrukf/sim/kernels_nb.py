@@ -77,7 +77,7 @@ def ned_rate(w, ie, nu, io):
     w[io, 4] = nu[4] / ct
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def kinematic_mean(x, nu, horizon, substeps, out, w):
     """``kalman.propagate_mean_kinematic``: RK4 of eta_dot = J(eta) nu over ``horizon`` in ``substeps`` steps,
     then eta_dot = J(eta) nu. ``x (10,) -> out (10,)``; ``w (6, 5)`` scratch rows: 0 eta, 1-4 k1-k4, 5 stage."""
@@ -103,7 +103,7 @@ def kinematic_mean(x, nu, horizon, substeps, out, w):
         out[5 + j] = w[1, j]
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def mean(x, nu, trans, dt, out, w):
     """The mean transition of ``kalman.mean_transition``: Variant B (kinematic) or Variant A (x <- A x)."""
     if trans == T_KIN:
@@ -117,7 +117,7 @@ def mean(x, nu, trans, dt, out, w):
 
 # ---------------------------------------------------------------- Kalman filter (kernels/kalman.py)
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def predict_cov(P, dt, Q, M1):
     """P <- A P A^T + Q (``kalman.predict_covariance``) with A = [[I, dt I], [0, I]], in place; M1 scratch."""
     for i in range(10):
@@ -979,22 +979,22 @@ def kernel(fl: bool, imm: bool):
 _KERNELS: dict = {}
 
 
-def _make_kernel(FL, HAS_IMM):  # noqa: N803 (compile-time constants of the closure: numba prunes their branches)
+def _make_kernel(FL, HAS_IMM):
     @njit(**JIT)
-    def run(part, k0, k1, rows, b0, b1, S, C, PK, PA, E, K, X, IN, A, R, LD):
-        """Steps [k0, k1) of rows ``rows[b0:b1]``. ``part`` LEADER: the leader of each group of rows that share one
-        (``LD.group``; ``rows`` one row per group), from the group's carried state into the tables of ``LD``;
-        FOLLOWERS: every row that has not failed (``X.bad[b, 0] < 0``), its leader read from those tables, on
-        row-local copies of its state, written back at the end. Releases the GIL: the driver runs one block of
-        rows per thread."""
+    def run(part, k0, k1, lk0, rows, b0, b1, S, C, PK, PA, E, K, X, IN, A, R, LD):
+        """Steps [k0, k1) of rows ``rows[b0:b1]``; the leader tables of ``LD`` start at step ``lk0``. ``part``
+        LEADER: the leader of each group of rows that share one (``LD.group``; ``rows`` one row per group), from the
+        group's carried state into the tables (k0 = lk0); FOLLOWERS: every row that has not failed
+        (``X.bad[b, 0] < 0``), its leader read from the tables, on row-local copies of its state, written back at
+        the end. Releases the GIL: the driver runs one block of rows per thread."""
         lead = part == LEADER
         N, F, dt = S.N, S.F, S.dt
         Fm = max(F, 1)
         i_lo = 0 if lead else 1  # the vehicles this pass moves: [i_lo, i_hi)
         i_hi = 1 if lead else N
         # a runtime 0, 1 and False: a literal argument would compile a callee once per value
-        ZERO = k0 - k0  # noqa: N806
-        ONE = ZERO + 1  # noqa: N806
+        ZERO = k0 - k0
+        ONE = ZERO + 1
         off = ZERO > 0
         comp = K.compensate
         has_noise = IN.noise.shape[0] > 0
@@ -1072,7 +1072,7 @@ def _make_kernel(FL, HAS_IMM):  # noqa: N803 (compile-time constants of the clos
             kinematic = S.kinematic[pr]  # a kinematic replay: the leader is its plan
             for k in range(k0, k1):
                 t = k * dt
-                kk = k - k0
+                kk = k - lk0  # the leader tables start at step lk0
                 if lead:
                     if kinematic:
                         for j in range(5):
@@ -1294,16 +1294,16 @@ def _make_kernel(FL, HAS_IMM):  # noqa: N803 (compile-time constants of the clos
                             r_tau[r, k, i, j] = tau_s[i, j]
             if lead:  # the state at k1 ends the tables and is carried to the next stretch
                 for j in range(5):
-                    l_eta[g, k1 - k0, j] = eta[0, j]
-                    l_ed[g, k1 - k0, j] = ed[0, j]
+                    l_eta[g, k1 - lk0, j] = eta[0, j]
+                    l_ed[g, k1 - lk0, j] = ed[0, j]
                     LD.eta0[g, j], LD.ed0[g, j], LD.tau_s[g, j] = eta[0, j], ed[0, j], tau_s[0, j]
                     for c in range(W.shape[2]):
                         LD.W[g, j, c] = W[0, j, c]
                 continue
             if bad_k < 0:  # the leader at k1 (a failed row keeps it at the failing step)
                 for j in range(5):
-                    eta[0, j] = l_eta[g, k1 - k0, j]
-                    ed[0, j] = l_ed[g, k1 - k0, j]
+                    eta[0, j] = l_eta[g, k1 - lk0, j]
+                    ed[0, j] = l_ed[g, k1 - lk0, j]
             for j in range(5):
                 tau_s[0, j] = LD.tau_s[g, j]
                 for c in range(W.shape[2]):
