@@ -15,6 +15,63 @@ from uuvgrukf.config import Config
 
 REPO = Path(__file__).resolve().parents[1]
 
+# Modules whose tests never run the compiled loop in this process (nor in a process they start on the checkout's
+# cache): they run first, with the tests marked ``kernel_free``, while a background process compiles the kernel's
+# variants into numba's cache (a fresh clone's cold compiles, minutes on one core, then cost the suite little). A
+# module listed wrongly compiles for itself; the first other test waits for the background process, so that no
+# two processes write numba's cache index of one function at once (its read-modify-write would lose an entry).
+KERNEL_FREE = frozenset(f"test_{name}.py" for name in (
+    "install", "numba_cache", "training", "acoustic", "interrupt", "train_schedule", "train_stage",
+    "config_defaults", "formation", "layers", "kinematics", "features", "mirror", "channel", "hydra_argv",
+    "streams", "io", "current", "stats_rows", "cli_exit"))
+# the loop's variants the suite runs (uuvgrukf.sim.kernels_nb.kernel: plant=fl or hydro, with or without an IMM
+# row), each compiled by a short run of the default configuration
+WARM_KERNEL = """
+from dataclasses import replace
+from uuvgrukf.config import Config
+from uuvgrukf.config.groups import PlantConfig, PlantKind
+from uuvgrukf.stages.evaluate import simulate
+c = Config()
+c = replace(c, scenario=replace(c.scenario, duration_s=5.0),
+            evaluate=replace(c.evaluate, estimators=['ideal', 'hold', 'kf'], episodes=1, progress=False))
+for cfg in (c, replace(c, evaluate=replace(c.evaluate, estimators=['ideal', 'imm'])),
+            replace(c, plant=PlantConfig(kind=PlantKind.hydro))):
+    simulate(cfg, show_progress=False)
+"""
+_warm: dict[str, subprocess.Popen] = {}
+
+
+def _early(item) -> bool:
+    return item.path.name in KERNEL_FREE or item.get_closest_marker("kernel_free") is not None
+
+
+def pytest_collection_modifyitems(config, items):
+    """The kernel-free tests first (in their order), and the kernel compiled beside them when the session also
+    runs others."""
+    early = [i for i in items if _early(i)]
+    rest = [i for i in items if not _early(i)]
+    items[:] = early + rest
+    if early and rest and not config.option.collectonly:
+        _warm["proc"] = subprocess.Popen([sys.executable, "-c", WARM_KERNEL], cwd=REPO, stdin=subprocess.DEVNULL,
+                                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    """Before the first test that may run the compiled loop: wait for the background compile (numba then loads
+    the kernel from its cache). Should it have failed, the test compiles the kernel itself and reports why."""
+    proc = _warm.get("proc")
+    if proc is not None and not _early(item):
+        proc.wait()
+        _warm.pop("proc")
+
+
+def pytest_sessionfinish(session):
+    proc = _warm.pop("proc", None)
+    if proc is not None and proc.poll() is None:
+        proc.kill()
+        proc.wait()
+
 
 def short_config(duration_s: float = 60.0, **groups) -> Config:
     """The default config cut to ``duration_s``; metrics start at min(100 s, duration / 2)."""

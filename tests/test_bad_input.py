@@ -25,6 +25,7 @@ def assert_refused(tmp_path, stage: str, *overrides: str, names: tuple[str, ...]
 
 
 @pytest.mark.parametrize("stage", ["generate", "train", "evaluate"])
+@pytest.mark.kernel_free
 def test_negative_seed_names_seed(tmp_path, stage):
     assert_refused(tmp_path, stage, "seed=-1", names=("seed",))
 
@@ -84,6 +85,7 @@ BAD_INPUT = [
 
 @pytest.mark.parametrize(("stage", "overrides", "names"), BAD_INPUT,
                          ids=[" ".join(o) for _, o, _ in BAD_INPUT])
+@pytest.mark.kernel_free
 def test_bad_input_is_refused_naming_the_key(tmp_path, stage, overrides, names):
     """Every case in process, through ``uuvgrukf.api`` (the command line's code path, without an interpreter
     start per case): a UserError naming the keys, and no run directory left."""
@@ -108,6 +110,7 @@ CLI_CASES = [BAD_INPUT[0], *(c for c in BAD_INPUT if c[0] == "generate"),
 
 
 @pytest.mark.parametrize(("stage", "overrides", "names"), CLI_CASES, ids=[" ".join(o) for _, o, _ in CLI_CASES])
+@pytest.mark.kernel_free
 def test_bad_input_is_one_error_line_naming_the_key(tmp_path, stage, overrides, names):
     assert_refused(tmp_path, stage, "evaluate.estimators=[ideal,kf]", "evaluate.progress=false", *overrides,
                    names=names)

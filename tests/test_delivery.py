@@ -89,6 +89,7 @@ def fused_run(est, leader, broadcast, received, arrival, compensate=True) -> np.
 
 
 @pytest.mark.parametrize("delay_s", [0.0, 0.5, 3.2, 5.5], ids=["none", "0.5s", "3.2s", "longer-than-a-period"])
+@pytest.mark.kernel_free
 def test_a_packet_fused_at_its_stamp_gives_the_estimate_of_the_packets_arrived_by_then(delay_s):
     """For every estimator (hold, kf, imm, gru, gru_kf, through losses and the coasting rule) the estimate at step
     k equals, bit for bit, the estimator's own loop in which exactly the slots arrived by k were broadcast at their

@@ -45,6 +45,7 @@ def test_unset_threads_follow_the_affinity_not_the_machine(monkeypatch):
 
 @pytest.mark.parametrize("preset", [None, "ACTIVE"])
 @pytest.mark.parametrize("entry", ["uuvgrukf.tasks", "uuvgrukf.stages.train"])
+@pytest.mark.kernel_free
 def test_openmp_waits_passively_unless_told_otherwise_set_before_torch(preset, entry):
     """Every entry point, a stage module imported directly included (it imports torch at the top), sets
     OMP_WAIT_POLICY before torch is imported (OpenMP reads it then): the package's import does it."""

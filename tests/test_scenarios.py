@@ -107,6 +107,7 @@ def sharp_turn_shift(U: float, r: float, tau: float) -> float:
 
 @pytest.mark.parametrize(("leg", "radius", "side", "psi0"), [(200.0, 40.0, 1.0, 0.0), (100.0, 30.0, -1.0, 1.0),
                                                            (300.0, 60.0, 1.0, -2.5)])
+@pytest.mark.kernel_free
 def test_lawnmower_legs_are_straight_reversed_by_pi_and_of_the_configured_length(leg, radius, side, psi0):
     s = Config().scenario
     U = s.speed
@@ -167,6 +168,7 @@ def test_nominal_waypoints_turn_at_the_configured_radius():
 
 
 @pytest.mark.parametrize("radius", [30.0, 45.0, 60.0])
+@pytest.mark.kernel_free
 def test_waypoints_are_passed_within_the_shift_of_the_smoothed_turns(radius):
     """Waypoint i (0-based) is passed within (i + 2) sharp_turn_shift: the route is planned as sharp turns and
     legs, and each smoothed turn shifts the path sideways by at most sharp_turn_shift (first order; heading is
@@ -287,6 +289,7 @@ def test_random_switches_with_the_configured_mean_interval(switch_mean_s):
         assert abs(np.abs(values).mean() / vmax - 0.5) < 0.05
 
 
+@pytest.mark.kernel_free
 def test_random_depth_stays_in_its_band():
     """A dive turns back before leaving depth_range; the smoothing can carry the depth past the sharp command by
     at most |jump| tau G(1/2) <= 2 dive_rate_max tau / 12.8 (0.2 m here). A 15-m band, so that both ends are
@@ -331,6 +334,7 @@ def plans_of_kind(kind: str, seeds=range(4)):
 
 
 @pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.kernel_free
 def test_every_plan_is_twice_differentiable_without_jumps(kind):
     """Central differences of eta match eta_dot within h^2 / 6 max|eta'''| (so O(h^2), at h = 0.1 and 0.05 s);
     of eta_dot they match eta_ddot at O(h^2) (halving h divides the error by >= 3), except theta, whose third
@@ -384,6 +388,7 @@ def test_the_jump_check_finds_an_unsmoothed_switch():
 
 
 @pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.kernel_free
 def test_yaw_acceleration_pitch_rate_and_turn_rate_stay_within_the_configured_bounds(kind):
     cfg, plans = plans_of_kind(kind, seeds=range(5))
     s = cfg.scenario
@@ -447,6 +452,7 @@ def test_followers_keep_formation_in_every_kind(kind, leader):
     (["scenario.yoyo.depth_min_m=50"], "scenario.yoyo.depth_min_m"),
     (["scenario=yoyo", "scenario.yoyo.depth_max_m=15"], "scenario.yoyo.dive_angle_deg"),
 ])
+@pytest.mark.kernel_free
 def test_bad_scenario_is_one_error_line_naming_the_key(tmp_path, overrides, key):
     run = tmp_path / "run"
     proc = run_cli("evaluate", "debug=tiny", f"hydra.run.dir={run}", "evaluate.estimators=[ideal]", *overrides,
