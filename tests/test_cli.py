@@ -4,6 +4,7 @@ import json
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -219,21 +220,24 @@ def test_a_failing_run_is_one_line_and_leaves_no_run_directory(pipeline, stage, 
 @pytest.mark.parametrize(
     ("exc", "line"),
     [
-        ("RuntimeError('boom')", "error: RuntimeError: boom"),  # a bug: the type says what happened
-        ("KeyError('x')", "error: KeyError: 'x'"),
-        ("MemoryError('Unable to allocate 728. TiB')", "error: out of memory: Unable to allocate 728. TiB"),
-        ("OSError(28, 'No space left on device', 'data/x')", "error: [Errno 28] No space left on device: 'data/x'"),
+        (RuntimeError("boom"), "error: RuntimeError: boom"),  # a bug: the type says what happened
+        (KeyError("x"), "error: KeyError: 'x'"),
+        (MemoryError("Unable to allocate 728. TiB"), "error: out of memory: Unable to allocate 728. TiB"),
+        (OSError(28, "No space left on device", "data/x"), "error: [Errno 28] No space left on device: 'data/x'"),
     ],
+    ids=["RuntimeError", "KeyError", "MemoryError", "OSError"],
 )
-def test_any_exception_is_one_line_and_removes_the_directories_the_run_made(tmp_path, exc, line):
-    code = ("import sys, uuvgrukf.stages.generate as g\n"
-            "def boom(cfg):\n"
-            "    open('new/deep/run/partial.txt', 'w').write('half')\n"
-            f"    raise {exc}\n"
-            "g.run_generate = boom\n"
-            "from uuvgrukf.cli import main\nmain()")
-    proc = subprocess.run([sys.executable, "-c", code, "generate", "debug=tiny", "hydra.run.dir=new/deep/run"],
-                          cwd=tmp_path, capture_output=True, text=True)
+def test_any_exception_is_one_line_and_removes_the_directories_the_run_made(tmp_path, monkeypatch, exc, line):
+    """In process, through the stage's own code path (uuvgrukf.tasks.run maps the exception and removes what the
+    run made); a process's exit status 2 and error line: test_api.py::test_the_message_is_the_line_the_cli_prints."""
+    import uuvgrukf.stages.generate as g
+
+    def boom(cfg):
+        Path("new/deep/run/partial.txt").write_text("half")  # run_cli runs in tmp_path
+        raise exc
+
+    monkeypatch.setattr(g, "run_generate", boom)
+    proc = run_cli("generate", "debug=tiny", "hydra.run.dir=new/deep/run", cwd=tmp_path)
     assert_user_error(proc)
     assert proc.stderr.strip() == line
     assert list(tmp_path.iterdir()) == []  # the run directory and the parents it made

@@ -202,8 +202,14 @@ def fl_and_hydro(duration_s: float):
     return run(fl), run(nl)
 
 
-def test_hydro_with_no_mismatch_equals_fl_with_no_uncertainty_short():
-    a, b = fl_and_hydro(120.0)
+@pytest.fixture(scope="module")
+def fl_and_hydro_120():
+    """fl_and_hydro(120.0), read by two tests."""
+    return fl_and_hydro(120.0)
+
+
+def test_hydro_with_no_mismatch_equals_fl_with_no_uncertainty_short(fl_and_hydro_120):
+    a, b = fl_and_hydro_120
     np.testing.assert_allclose(b.eta, a.eta, rtol=0, atol=1e-9)
     np.testing.assert_allclose(b.eta_dot, a.eta_dot, rtol=0, atol=1e-9)
     assert not b.saturated.any() and np.isnan(a.tau).all() and np.isfinite(b.tau).all()
@@ -223,8 +229,8 @@ def test_the_lumped_delta_of_math_s2_adds_on_top_of_the_hydro_plant():
     np.testing.assert_allclose(nl.eta, fl.eta, rtol=0, atol=1e-9)
 
 
-def test_holding_tau_instead_of_u_lin_changes_the_run_by_about_a_centimetre():
-    a, _ = fl_and_hydro(120.0)
+def test_holding_tau_instead_of_u_lin_changes_the_run_by_about_a_centimetre(fl_and_hydro_120):
+    a, _ = fl_and_hydro_120
     held = run(ideal_cfg(120.0, PlantConfig(kind=PlantKind.hydro, damping=0.0, amplitude=0.0), current=False))
     assert 1e-6 < np.abs(held.eta[..., :3] - a.eta[..., :3]).max() < 2e-2
 
@@ -397,8 +403,9 @@ def test_bad_plant_input_is_one_error_line_naming_the_key(tmp_path, overrides, n
 # --- the two backends under hold: equal at first, apart later (issue 17) --------------------------------------
 
 
-def hold_runs(duration_s: float, perturb: float = 0.0):
-    """plant=hydro, ``hold``, the paper's loss: (numba, numpy, numpy with the initial state scaled by 1 + perturb)."""
+def hold_runs(duration_s: float, perturb: float | None = None):
+    """plant=hydro, ``hold``, the paper's loss: (numba, numpy), and numpy with the initial state scaled by
+    1 + ``perturb`` where given."""
     from uuvgrukf.config import SimBackend
     from uuvgrukf.stages import evaluate
 
@@ -407,6 +414,8 @@ def hold_runs(duration_s: float, perturb: float = 0.0):
                   evaluate=replace(EvaluateConfig(), estimators=["hold"], episodes=1, progress=False))
     out = [evaluate.simulate(replace(cfg, sim=replace(cfg.sim, backend=b)), show_progress=False)[0]
            for b in (SimBackend.numba, SimBackend.numpy)]
+    if perturb is None:
+        return out
     original = evaluate.initial_state
     try:
         evaluate.initial_state = lambda c, p: tuple(x * (1 + perturb) for x in original(c, p))
@@ -418,7 +427,7 @@ def hold_runs(duration_s: float, perturb: float = 0.0):
 
 
 def test_under_hold_the_backends_agree_over_the_first_90_s():
-    fast, ref, _ = hold_runs(90.0)
+    fast, ref = hold_runs(90.0)
     np.testing.assert_allclose(fast.eta, ref.eta, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.tau, ref.tau, rtol=0, atol=1e-9)
     assert ref.saturated.any()  # the loop does saturate: agreement is not for want of the limits

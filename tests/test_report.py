@@ -400,18 +400,22 @@ def test_an_unreadable_timeseries_leaves_no_report_behind(work, tmp_path):
     assert sorted(p.name for p in run.iterdir()) == before  # no report/, no .report.*.partial
 
 
-def test_a_failure_while_building_leaves_the_previous_report_untouched(work, tmp_path, monkeypatch):
+def test_a_failure_while_building_leaves_the_previous_report_untouched(work, run_report_dir, tmp_path, monkeypatch):
+    """The previous report is the run's (copied: the same inputs); the build fails at its first figure, after
+    the tables, half-way through writing it."""
     from uuvgrukf.report import figures
 
     run = _copy_results(work, tmp_path / "again", timeseries=True)
-    first = run_report([run], None)
+    shutil.copytree(run_report_dir, run / "report")
+    first = run / "report" / "report.md"
     previous = {p.relative_to(run): p.read_bytes() for p in (run / "report").rglob("*") if p.is_file()}
+    assert len(previous) > 10
 
     def broken(path, *args, **kwargs):
         path.write_bytes(b"half a figure")
         raise UserError("disk full (simulated)")
 
-    monkeypatch.setattr(figures, "leader_estimate", broken)
+    monkeypatch.setattr(figures, "error_panels", broken)  # Fig. 8, the first figure drawn
     with pytest.raises(UserError, match="disk full"):
         run_report([run], None)
     assert {p.relative_to(run): p.read_bytes() for p in (run / "report").rglob("*") if p.is_file()} == previous
@@ -568,6 +572,7 @@ def test_the_header_names_the_plant_and_the_backend(work, run_report_dir, tmp_pa
     assert "- plant: `fl`, feedback-linearised (MATH Eq. 6, the paper's); simulation backend `numba`" in md
     monkeypatch.chdir(tmp_path)  # in process, the command line's code path (uuvgrukf.api -> uuvgrukf.tasks.run)
     api.evaluate(["debug=tiny", "plant=hydro", "sim.backend=numpy", "evaluate.estimators=[ideal,kf]",
+                  "scenario.duration_s=20", "metrics.t0_s=10",  # the header only: the numpy loop, kept short
                   "evaluate.save_timeseries=0", "evaluate.progress=false", f"hydra.run.dir={tmp_path / 'hydro'}"])
     md = run_report([tmp_path / "hydro"], None).read_text()
     header = md.split("\n## ")[0]

@@ -8,10 +8,8 @@ from conftest import run_cli
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    cwd = tmp_path_factory.mktemp("sweep")
-    for stage in ("generate", "train"):
-        assert run_cli(stage, "debug=tiny", cwd=cwd).returncode == 0
-    return cwd
+    """The sweeps' working directory. Their estimators (ideal, kf) need neither a dataset nor a model."""
+    return tmp_path_factory.mktemp("sweep")
 
 
 def test_a_failing_job_leaves_the_others_intact(trained):
