@@ -1,17 +1,29 @@
 """The numba backend's driver (``sim.backend=numba``, issue 13): packs params, estimators, inputs, streaming
 accumulators and the saved record into the tuples :mod:`uuvgrukf.sim.kernels_nb` reads, and runs the compiled
-loop.
+loop: the one compiled for this configuration (``kernels_nb.kernel``: the plant's mode, an IMM row or not).
 
-Estimator state is initialised by the estimators' own ``init`` (numpy) and scattered into row-indexed arrays,
-so both backends start from the same numbers. The loop runs from stop to stop when a GRU row exists, a stop being
-every broadcast instant and every step where some follower fuses a slot (its arrival, :mod:`uuvgrukf.sim.delivery`):
-before such a step the driver asks torch, in ONE batched call, for every follower that fuses a lost slot there
-(what it needs is known before the step: the history, which changes only when a slot is fused, the loss mask, and
-the coasting counter at the slot's stamp), writes the predictions where the kernel reads them, and the compiled
-loop goes on. On channel=acoustic the driver also stops at every broadcast to decide the reception and the
-arrival steps from the positions then. Otherwise the loop runs in a few long stretches (for the progress bar).
-The kernel keeps, per follower, two saved copies of the estimator's chain state (after the newest fused stamp,
-and the snapshot at the last broadcast) for the fusion at the stamp; see ``kernels_nb.chain_copy``.
+Estimator state is initialised by the estimators' own ``init`` (numpy) and scattered into row-indexed arrays
+by each estimator's :class:`Packer`, so both backends start from the same numbers. The rows that share a leader
+(the estimators of one episode) share one simulated leader: a first pass of the kernel moves each group's leader
+over a span of steps into tables, a second moves every row's followers, reading them. The followers run from stop
+to stop when a GRU row exists, a stop being every broadcast instant and every step where some follower fuses a
+slot (its arrival, :mod:`uuvgrukf.sim.delivery`): before such a step the driver asks torch, in ONE batched call,
+for every follower that fuses a lost slot there (what it needs is known before the step: the history, which
+changes only when a slot is fused, the loss mask, and the coasting counter at the slot's stamp), writes the
+predictions where the kernel reads them, and the compiled loop goes on; the other rows run the whole span on
+the pool's threads meanwhile. On channel=acoustic the driver stops every row at every broadcast to decide the
+reception and the arrival steps from the positions then. Otherwise the loop runs in a few long stretches (for
+the progress bar). The kernel keeps, per follower, two saved copies of the estimator's chain state (after the
+newest fused stamp, and the snapshot at the last broadcast) for the fusion at the stamp; see
+``kernels_nb.chain_save``.
+
+Adding an estimator to the compiled loop: (1) its numpy class in :mod:`uuvgrukf.estimators` (the reference);
+(2) in ``kernels_nb``, a row code and its step: a branch in the kernel's silent path and in ``follower_step``
+(or, like the IMM, a function the kernel calls itself, behind a compile-time flag of ``kernel`` so that other
+configurations never compile it), with its state in :data:`State` if it needs arrays of its own; (3) here, a
+:class:`Packer` (its code, parameters into :class:`Packed`, initial state into :data:`State`) in
+:data:`PACKERS`; (4) an equality case in ``tests/test_backends.py``. The kernel holds one parameter set per
+family: :func:`supports` refuses a second block of a family (numpy runs it).
 """
 
 from __future__ import annotations
@@ -23,6 +35,7 @@ import time
 from collections import namedtuple
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -81,7 +94,7 @@ def supports(estimator) -> str | None:
     for est, _ in _blocks(estimator):
         if isinstance(est, KalmanFamily | ResidualFamily) and not isinstance(est.backend, BatchedKF):
             return "kalman.backend=filterpy (the oracle) runs in Python only"
-        if not isinstance(est, Ideal | Hold | KalmanFamily | ResidualFamily | IMM):
+        if not any(isinstance(est, cls) for cls, _ in PACKERS):
             return f"estimator {type(est).__name__} has no compiled version"
     # the kernel holds one parameter set per family (Q, R, transition, history length) and one coasting limit: a
     # second block of a family, or two limits, would silently take the other's
@@ -104,6 +117,151 @@ def _empty(*shape, dtype=float):
 def _c(a, dtype=float) -> np.ndarray:
     """C-contiguous, writeable, of ``dtype``: one array type for every call, so one compiled specialisation."""
     return np.require(np.asarray(a, dtype=dtype), dtype, ["C", "W", "A"])
+
+
+@dataclass
+class Packed:
+    """The kernel's estimator parameters as the packers fill them: per row its code and mode, one parameter set
+    per family (index 0 the Kalman family, 1 the residual family, 2 the IMM's R), the IMM's modes, one coasting
+    limit, and the hooks the driver calls before a step that fuses a lost slot."""
+
+    code: np.ndarray
+    mode: np.ndarray
+    trans: np.ndarray
+    Q: np.ndarray
+    R_true: np.ndarray
+    R_gru: np.ndarray
+    A: np.ndarray
+    dt: float
+    coast: int = -1
+    L: int = 1
+    slot: int = 1
+    H: int = 1
+    fill_s: float = 0.0
+    fill_steps: int = 1
+    n_modes: int = 1
+    mode_trans: np.ndarray = field(default_factory=lambda: np.zeros(1, np.int64))
+    Qm: np.ndarray = field(default_factory=lambda: np.zeros((1, 10, 10)))
+    M: np.ndarray = field(default_factory=lambda: np.ones((1, 1)))
+    extra_names: tuple[str, ...] = ()
+    hooks: list = field(default_factory=list)
+
+    @classmethod
+    def empty(cls, B: int, dt: float) -> Packed:
+        return cls(np.zeros(B, np.int64), np.zeros(B, np.int64), np.zeros(2, np.int64), np.zeros((2, 10, 10)),
+                   np.zeros((3, 10, 10)), np.zeros((10, 10)), transition_matrix(dt), dt, fill_s=dt)
+
+    def coast_from(self, est) -> None:
+        if est.max_coast_steps is not None:
+            self.coast = int(est.max_coast_steps)
+
+
+class Packer:
+    """How one estimator class enters the compiled loop: its rows' code in the kernel (``kernels_nb.IDEAL`` ...),
+    its parameters (``params``: into :class:`Packed`) and its initial state (``scatter``: what its numpy ``init``
+    returns, into the row arrays of :data:`State`), so that both backends start from the same numbers."""
+
+    code = -1
+
+    def params(self, est, rows: np.ndarray, p: Packed) -> None:
+        p.code[rows] = self.code
+
+    def scatter(self, b0, rows: np.ndarray, st: State, L: int) -> None:
+        """Nothing to scatter (the ideal estimator keeps no state)."""
+
+
+class IdealPacker(Packer):
+    code = nb.IDEAL
+
+
+class HoldPacker(Packer):
+    code = nb.HOLD
+
+    def params(self, est, rows, p):
+        super().params(est, rows, p)
+        p.mode[rows] = int(est.stop)  # the kernel's HOLD mode 1: a stopped leader at the packet's pose
+
+    def scatter(self, b0, rows, st, L):
+        st.x[rows] = b0
+
+
+class KalmanPacker(Packer):
+    """The Kalman family (kf, gru, gru_kf: parameter set 0); :class:`ResidualPacker` the residual family (1)."""
+
+    code, fam = nb.KALMAN, 0
+
+    def params(self, est, rows, p):
+        bk = est.backend
+        if not np.array_equal(bk.A, p.A) or bk.substeps != 1 or abs(bk.dt - p.dt) > 1e-12:
+            raise UnsupportedError("the compiled KF assumes A of MATH Eq. 43 on the control period")
+        super().params(est, rows, p)
+        p.trans[self.fam] = TRANSITION_CODES[bk.transition]
+        p.Q[self.fam] = np.broadcast_to(bk.Q, (10, 10))
+        p.R_true[self.fam] = est.R_true
+        p.coast_from(est)
+        p.L = max(p.L, est.L)
+        self.family_params(est, rows, p)
+
+    def family_params(self, est, rows, p):
+        p.mode[rows] = [{"kf": nb.M_KF, "gru": nb.M_GRU, "gru_kf": nb.M_GRU_KF}[m] for m in est.modes]
+        if est.R_gru is not None:
+            p.R_gru = np.asarray(est.R_gru, float)
+        if est.uses_gru:
+            p.hooks.append(("kalman", est, rows))
+
+    def scatter(self, b0, rows, st, L):
+        st.x[rows], st.P[rows], st.nu[rows], st.since[rows] = b0.x, b0.P, b0.nu, b0.since
+        st.count[rows] = b0.count
+        hist = b0.history
+        st.hist[rows, :, L - hist.shape[2]:] = hist
+
+
+class ResidualPacker(KalmanPacker):
+    code, fam = nb.RESIDUAL, 1
+
+    def family_params(self, est, rows, p):
+        p.slot, p.H = est.slot, est.H
+        p.fill_s = float(est.predictor.sample_period_s)
+        p.fill_steps = max(1, round(p.fill_s / p.dt))
+        p.hooks.append(("residual", est, rows))
+
+    def scatter(self, b0, rows, st, L):
+        super().scatter(b0, rows, st, L)
+        st.flags[rows], st.corr[rows], st.predicted[rows] = b0.flags, b0.corrections, b0.predicted
+
+
+class IMMPacker(Packer):
+    code = nb.IMM
+
+    def params(self, est, rows, p):
+        m = est.params
+        if not all(np.array_equal(a, p.A) for a in m.A):
+            raise UnsupportedError("the compiled IMM assumes A of MATH Eq. 43 on the control period")
+        super().params(est, rows, p)
+        p.n_modes, p.R_true[2] = m.n, est.R_true
+        p.coast_from(est)
+        # a mode's label is its model name, numbered where a model repeats (imm.mode_labels)
+        p.mode_trans = np.array([TRANSITION_CODES[label.rstrip("0123456789")] for label in m.names], np.int64)
+        p.Qm, p.M = np.asarray(m.Q, float), np.asarray(m.M, float)
+        p.extra_names = est.extra_names
+
+    def scatter(self, b0, rows, st, L):
+        st.imm_x[rows], st.imm_P[rows], st.imm_nu[rows] = b0.x, b0.P, b0.nu
+        st.imm_mu[rows], st.since[rows] = b0.mu, b0.since
+        st.interact[rows] = b0.interact
+
+
+# the compiled estimators by class, the first that matches (see the module docstring to add one)
+PACKERS: tuple[tuple[type, Packer], ...] = ((Ideal, IdealPacker()), (Hold, HoldPacker()),
+                                             (ResidualFamily, ResidualPacker()), (KalmanFamily, KalmanPacker()),
+                                             (IMM, IMMPacker()))
+
+
+def packer_for(est) -> Packer:
+    for cls, packer in PACKERS:
+        if isinstance(est, cls):
+            return packer
+    raise UnsupportedError(f"estimator {type(est).__name__} has no compiled version")
 
 
 class Prepared:
@@ -204,75 +362,17 @@ class Prepared:
 
     # ---------------------------------------------------------------- estimators
     def _estimators(self, estimator, eta0, eta_dot0, params: SimParams, dt: float, compensate: bool) -> None:
-        B = self.B
-        leader0 = np.concatenate([eta0[:, 0], eta_dot0[:, 0]], -1)
-        code = np.zeros(B, np.int64)
-        mode = np.zeros(B, np.int64)
-        trans = np.zeros(2, np.int64)
-        Q = np.zeros((2, 10, 10))
-        R_true = np.zeros((3, 10, 10))
-        R_gru = np.zeros((10, 10))
-        coast, L, slot, H, fill_s, fill_steps = -1, 1, 1, 1, dt, 1
-        imm_block, n_modes = None, 1
-        self.hooks: list[tuple[str, object, np.ndarray]] = []
-        inits: list[tuple[object, np.ndarray]] = []
-        A = transition_matrix(dt)
-        for est, rows in _blocks(estimator):
-            rows = np.arange(B) if rows is None else np.asarray(rows)
-            if isinstance(est, Ideal):
-                code[rows] = 0
-            elif isinstance(est, Hold):
-                code[rows] = 1
-                mode[rows] = int(est.stop)  # the kernel's HOLD mode 1: a stopped leader at the packet's pose
-                inits.append((est, rows))
-            elif isinstance(est, KalmanFamily | ResidualFamily):
-                fam = 0 if isinstance(est, KalmanFamily) else 1
-                bk = est.backend
-                if not np.array_equal(bk.A, A) or bk.substeps != 1 or abs(bk.dt - dt) > 1e-12:
-                    raise UnsupportedError("the compiled KF assumes A of MATH Eq. 43 on the control period")
-                code[rows] = 2 + fam
-                trans[fam] = TRANSITION_CODES[bk.transition]
-                Q[fam] = np.broadcast_to(bk.Q, (10, 10))
-                R_true[fam] = est.R_true
-                if est.max_coast_steps is not None:
-                    coast = int(est.max_coast_steps)
-                if fam == 0:
-                    mode[rows] = [{"kf": 0, "gru": 1, "gru_kf": 2}[m] for m in est.modes]
-                    if est.R_gru is not None:
-                        R_gru = np.asarray(est.R_gru, float)
-                    L = max(L, est.L)
-                    if est.uses_gru:
-                        self.hooks.append(("kalman", est, rows))
-                else:
-                    L, slot, H = max(L, est.L), est.slot, est.H
-                    fill_s = float(est.predictor.sample_period_s)
-                    fill_steps = max(1, round(fill_s / dt))
-                    self.hooks.append(("residual", est, rows))
-                inits.append((est, rows))
-            elif isinstance(est, IMM):
-                code[rows] = 4
-                imm_block = (est, rows)
-                n_modes = est.params.n
-                R_true[2] = est.R_true
-                if est.max_coast_steps is not None:
-                    coast = int(est.max_coast_steps)
-                inits.append((est, rows))
-        if imm_block is not None:
-            p = imm_block[0].params
-            # a mode's label is its model name, numbered where a model repeats (imm.mode_labels)
-            mode_trans = np.array([TRANSITION_CODES[label.rstrip("0123456789")] for label in p.names], np.int64)
-            if not all(np.array_equal(a, A) for a in p.A):
-                raise UnsupportedError("the compiled IMM assumes A of MATH Eq. 43 on the control period")
-            Qm, M = np.asarray(p.Q, float), np.asarray(p.M, float)
-            self.extra_names = imm_block[0].extra_names
-        else:
-            mode_trans, Qm, M = np.zeros(1, np.int64), np.zeros((1, 10, 10)), np.ones((1, 1))
-            self.extra_names = ()
-        self.est = Est(code, mode, trans, Q, R_true, R_gru, _c(mode_trans, np.int64), _c(Qm), _c(M))
-        self.est_k = EstK(float(dt), int(coast), int(L), int(slot), int(H), float(fill_s), int(fill_steps),
-                          int(n_modes), compensate)
-        self._inits = inits
-        self._leader0 = leader0
+        p = Packed.empty(self.B, dt)
+        self._blocks = [(packer_for(est), est, np.arange(self.B) if rows is None else np.asarray(rows))
+                        for est, rows in _blocks(estimator)]
+        for packer, est, rows in self._blocks:
+            packer.params(est, rows, p)
+        self.est = Est(p.code, p.mode, p.trans, p.Q, p.R_true, p.R_gru, _c(p.mode_trans, np.int64), _c(p.Qm),
+                       _c(p.M))
+        self.est_k = EstK(float(dt), int(p.coast), int(p.L), int(p.slot), int(p.H), float(p.fill_s),
+                          int(p.fill_steps), int(p.n_modes), compensate)
+        self.hooks, self.extra_names = p.hooks, p.extra_names
+        self._leader0 = np.concatenate([eta0[:, 0], eta_dot0[:, 0]], -1)
 
     def _state(self, params: SimParams, eta0, eta_dot0, hydro) -> State:
         B, N, F = self.B, self.N, self.F
@@ -296,21 +396,8 @@ class Prepared:
         )
         if F == 0:
             return st
-        for est, rows in self._inits:
-            b0 = est.init(self._leader0[rows], F)
-            if isinstance(est, Hold):
-                st.x[rows] = b0
-            elif isinstance(est, IMM):
-                st.imm_x[rows], st.imm_P[rows], st.imm_nu[rows] = b0.x, b0.P, b0.nu
-                st.imm_mu[rows], st.since[rows] = b0.mu, b0.since
-                st.interact[rows] = b0.interact
-            else:
-                st.x[rows], st.P[rows], st.nu[rows], st.since[rows] = b0.x, b0.P, b0.nu, b0.since
-                st.count[rows] = b0.count
-                hist = b0.history
-                st.hist[rows, :, L - hist.shape[2]:] = hist
-                if isinstance(est, ResidualFamily):
-                    st.flags[rows], st.corr[rows], st.predicted[rows] = b0.flags, b0.corrections, b0.predicted
+        for packer, est, rows in self._blocks:
+            packer.scatter(est.init(self._leader0[rows], F), rows, st, L)
         # the state "after the newest fused stamp" starts as the initial state (stamp -1: before step 0)
         for saved, a in ((st.cx, st.x), (st.cP, st.P), (st.cnu, st.nu), (st.csince, st.since), (st.cix, st.imm_x),
                          (st.ciP, st.imm_P), (st.cinu, st.imm_nu), (st.cimu, st.imm_mu), (st.cint, st.interact)):
