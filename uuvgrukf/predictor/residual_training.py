@@ -1,5 +1,5 @@
-"""Training and validation of the residual predictor (:mod:`uuvgrukf.predictor.residual`), and the trained
-model as the online estimators use it.
+"""Training and validation of the residual predictor (:mod:`uuvgrukf.predictor.residual`); the trained model as
+the online estimators use it is :class:`uuvgrukf.predictor.inference.ResidualGRU` (re-exported here).
 
 Loss: the paper's half-MSE on the z-scored residuals of every horizon, or with ``predictor.variance`` the
 Gaussian negative log-likelihood 0.5 (log s^2 + (y - mu)^2 / s^2) of a mean and a log-variance head.
@@ -18,15 +18,14 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from uuvgrukf.config import Features, GainKind
-from uuvgrukf.predictor.features import INCREMENT_STD_FLOOR, MIRROR, Normaliser
+from uuvgrukf.predictor.features import INCREMENT_STD_FLOOR, Normaliser
+from uuvgrukf.predictor.inference import MIRROR_IN, ResidualGRU, predict_residuals  # noqa: F401 (re-exported)
 from uuvgrukf.predictor.model import GRUPredictor
-from uuvgrukf.predictor.residual import N_IN, inputs
-from uuvgrukf.predictor.training import TrainHistory, half_mse, inference_copy, seeded_generator, train_model
+from uuvgrukf.predictor.residual import N_IN
+from uuvgrukf.predictor.training import TrainHistory, half_mse, seeded_generator, train_model
 from uuvgrukf.state import N_STATE
 
 RESIDUAL_STD_FLOOR = np.array([1e-3] * 3 + [1e-4] * 2 + [1e-4] * 3 + [1e-5] * 2)  # [m, rad, m/s, rad/s]
-MIRROR_IN = np.append(MIRROR, 1.0)  # the flag is unchanged by a mirror image
 
 
 def gaussian_nll(out: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
@@ -60,29 +59,6 @@ def fit(pcfg, tcfg, train: tuple[np.ndarray, np.ndarray], val: tuple[np.ndarray,
     loss = gaussian_nll if pcfg.variance else half_mse
     history = train_model(model, *tensors(*train), *tensors(*val), tcfg, generator, progress, loss)
     return model, normaliser, history
-
-
-def predict_residuals(model: torch.nn.Module, normaliser: Normaliser, raw_inputs: np.ndarray, n_h: int,
-                      variance: bool, symmetric: bool) -> tuple[np.ndarray, np.ndarray | None]:
-    """Residuals ``(M, H, 10)`` (and variances, or None) in float64; ``symmetric`` averages the prediction
-    with the mirror image of the prediction for the mirrored inputs (exactly mirror-equivariant)."""
-    if len(raw_inputs) == 0:
-        return np.empty((0, n_h, N_STATE)), (np.empty((0, n_h, N_STATE)) if variance else None)
-    if any(t.dtype != torch.float64 for t in model.parameters()):
-        model = inference_copy(model)
-    batches = [raw_inputs, raw_inputs * MIRROR_IN] if symmetric else [raw_inputs]
-    x = torch.as_tensor(normaliser.inputs(np.concatenate(batches)), dtype=torch.float64)
-    with torch.no_grad():
-        out = model(x).numpy()
-    m, size = len(raw_inputs), n_h * N_STATE
-    mean = normaliser.outputs(out[:, :size]).reshape(-1, n_h, N_STATE)
-    var = None
-    if variance:
-        var = (np.exp(out[:, size:]) * normaliser.out_std**2).reshape(-1, n_h, N_STATE)
-    if symmetric:
-        mean = 0.5 * (mean[:m] + mean[m:] * MIRROR)
-        var = None if var is None else 0.5 * (var[:m] + var[m:])
-    return mean, var
 
 
 def calibrated_gain(pred: np.ndarray, targets: np.ndarray) -> np.ndarray:
@@ -126,57 +102,3 @@ def calibrate(pred: np.ndarray, var: np.ndarray | None, val_targets: np.ndarray,
         return Calibration(R, Q, slope, R_cal)
     z = np.abs(err) / np.sqrt(var)
     return Calibration(R, Q, slope, R_cal, float((z <= 1).mean()), float((z <= 2).mean()))
-
-
-@dataclass(frozen=True)
-class ResidualGRU:
-    """A trained residual predictor ready for the online estimators.
-
-    ``gain`` (``predictor.gain``) picks gru_kf's weight on the predicted residual, :attr:`gains`: the calibrated
-    slope, or Q / (Q + R). :attr:`scale` and :attr:`noise` are what hybrid's gate uses: the residual it gates
-    (scaled by the slope when calibrated) and that residual's error (R_calibrated, or R).
-    """
-
-    model: GRUPredictor  # float64 inference copy
-    normaliser: Normaliser
-    window: int
-    sample_period_s: float
-    horizons_s: list[float]
-    symmetric: bool
-    variance: bool
-    R: np.ndarray  # (H, 10) the GRU residual's mean squared error per horizon (validation)
-    Q: np.ndarray  # (H, 10) the kinematic prediction's own (training split)
-    ranges: dict | None = None
-    slope: np.ndarray | None = None  # (H, 10) the calibrated gain (validation); None in a checkpoint without it
-    R_calibrated: np.ndarray | None = None  # (H, 10) MSE of slope * residual (validation)
-    gain: GainKind = GainKind.qr
-    input_noise: list[float] | None = None  # train.input_noise the histories were made with
-    target = "residual"  # class constants, not fields: what the estimators and evaluate ask of a predictor
-    features = Features.increment
-
-    @property
-    def history_length(self) -> int:
-        return self.window + 1
-
-    @property
-    def calibrated(self) -> bool:
-        return self.gain is GainKind.calibrated
-
-    @property
-    def gains(self) -> np.ndarray:
-        """gru_kf's weight per horizon and component ``(H, 10)``."""
-        return self.slope if self.calibrated else self.Q / (self.Q + self.R)
-
-    @property
-    def scale(self) -> np.ndarray:
-        return self.slope if self.calibrated else np.ones_like(self.R)
-
-    @property
-    def noise(self) -> np.ndarray:
-        return self.R_calibrated if self.calibrated else self.R
-
-    def predict(self, windows: np.ndarray, flags: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        """Residuals (and variances, or None) ``(M, H, 10)`` in the anchor's heading frame for flagged
-        histories ``(M, L, 10)``, ``(M, L)`` that end at their anchor."""
-        return predict_residuals(self.model, self.normaliser, inputs(windows, flags), len(self.horizons_s),
-                                 self.variance, self.symmetric)

@@ -1,4 +1,4 @@
-"""The paper's MATLAB ``trainingOptions`` ported to PyTorch line by line (MATH §6), and online prediction.
+"""The paper's MATLAB ``trainingOptions`` ported to PyTorch line by line (MATH §6), and the validation report.
 
 adam, InitialLearnRate 1e-3, piecewise x0.1 every 2 epochs, MiniBatchSize 16 (last partial batch dropped),
 GradientThreshold 1 with 'l2norm' (per parameter), L2Regularization 1e-4 on weights, Shuffle 'once',
@@ -19,7 +19,8 @@ import torch
 from uuvgrukf.config import Features, LRSchedule, PredictorConfig, TrainConfig
 from uuvgrukf.errors import UserError
 from uuvgrukf.kernels.kinematics import wrap_angle
-from uuvgrukf.predictor.features import MIRROR, Normaliser, decode, encode, history_length
+from uuvgrukf.predictor.features import MIRROR, Normaliser
+from uuvgrukf.predictor.inference import TrainedGRU, predict_next  # noqa: F401 (torch-free, re-exported)
 from uuvgrukf.predictor.model import GRUPredictor
 from uuvgrukf.predictor.schedule import EarlyStopping, batch_lr, make_optimizer, param_groups  # noqa: F401 (re-exported)
 from uuvgrukf.state import ANGLES, N_STATE
@@ -249,74 +250,13 @@ def fit(
 
 
 def inference_copy(model: torch.nn.Module) -> torch.nn.Module:
-    """A float64 copy of a trained model for prediction (training stays float32).
+    """A float64 copy of a trained model for prediction in torch (training stays float32; a loaded predictor
+    holds a :class:`~uuvgrukf.predictor.numpy_gru.NumpyGRU` instead).
 
     In float64 a row's prediction does not depend, to ~1e-15, on how many rows one call holds, so a run split
     into chunks of episodes gives the same GRU estimates as one batch.
     """
     return copy.deepcopy(model).double().eval()
-
-
-def _raw_outputs(model: torch.nn.Module, normaliser: Normaliser, raw_inputs: np.ndarray) -> np.ndarray:
-    x = torch.as_tensor(normaliser.inputs(raw_inputs), dtype=torch.float64)
-    with torch.no_grad():
-        return normaliser.outputs(model(x).numpy())
-
-
-def predict_next(
-    model: torch.nn.Module, normaliser: Normaliser, features: Features, histories: np.ndarray,
-    mirror: bool = False,
-) -> np.ndarray:
-    """Absolute next states from absolute histories in one float64 torch call (pass the model from
-    :func:`inference_copy` to avoid a copy per call).
-
-    ``mirror`` (increment features): the prediction is averaged with the mirror image of the prediction for the
-    mirrored history, ``(f(x) + MIRROR f(MIRROR x)) / 2``, which makes the predictor exactly mirror-equivariant:
-    a left turn is predicted as the mirror image of the right turn. Shapes: ``(M, L, 10) -> (M, 10)``.
-    """
-    histories = np.asarray(histories, dtype=float)
-    if len(histories) == 0:
-        return np.empty((0, N_STATE))
-    tensors = [*model.parameters(), *model.buffers()]
-    if any(t.dtype != torch.float64 for t in tensors):  # a float32 training model: predict with a copy
-        model = inference_copy(model)
-    raw = encode(features, histories)
-    if mirror and features is not Features.increment:
-        raise ValueError("mirror-averaged prediction needs increment features")
-    if mirror:
-        both = _raw_outputs(model, normaliser, np.concatenate([raw, raw * MIRROR]))
-        m = len(raw)
-        out = 0.5 * (both[:m] + both[m:] * MIRROR)
-    else:
-        out = _raw_outputs(model, normaliser, raw)
-    return decode(features, histories, out)
-
-
-@dataclass(frozen=True)
-class TrainedGRU:
-    """A trained GRU ready for the online estimator: ``predict(histories (M, L, 10)) -> (M, 10)``.
-
-    ``model`` is the float64 inference copy; ``mirror``: predictions are mirror-averaged (see
-    :func:`predict_next`); ``ranges``: the plan parameters it was trained on (:mod:`uuvgrukf.predictor.coverage`).
-    """
-
-    model: GRUPredictor
-    normaliser: Normaliser
-    features: Features
-    window: int
-    sample_period_s: float
-    r_gru: np.ndarray  # floored R_gru diagonal (10,), MATH §7
-    r_gru_raw: np.ndarray  # per-feature validation MSE (10,)
-    mirror: bool = False
-    ranges: dict | None = None
-    input_noise: list[float] | None = None  # train.input_noise the histories were made with (None: exact)
-
-    @property
-    def history_length(self) -> int:
-        return history_length(self.features, self.window)
-
-    def predict(self, histories: np.ndarray) -> np.ndarray:
-        return predict_next(self.model, self.normaliser, self.features, histories, self.mirror)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -387,10 +327,10 @@ def validation_report(
     mirror: bool = False,
 ) -> ValidationReport:
     """Evaluate the absolute next-state prediction on held-out windows ``(n, L, 10)``, ``(n, 10)``, as the
-    online estimator will make it (float64, mirror-averaged with ``mirror``)."""
+    online estimator will make it (float64 in the numpy forward evaluate runs, mirror-averaged with ``mirror``)."""
     if len(histories) == 0:
         raise ValueError("validation_report needs at least one window")
-    pred = predict_next(inference_copy(model), normaliser, features, histories, mirror)
+    pred = predict_next(model, normaliser, features, histories, mirror)
     r_gru_raw = (_residual(pred, nexts) ** 2).mean(axis=0)  # mean squared residual, bias included
     errors = {
         "gru": prediction_errors(pred, nexts),

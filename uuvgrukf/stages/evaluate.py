@@ -131,7 +131,8 @@ def r_gru_floor(cfg: Config) -> np.ndarray:
 
 
 def load_predictor_for(cfg: Config):
-    """The trained GRU (torch imported here, only when a GRU estimator is requested)."""
+    """The trained GRU, only when a GRU estimator is requested (torch only for a checkpoint without a sidecar that
+    belongs to it: :mod:`uuvgrukf.predictor.checkpoint`)."""
     from uuvgrukf.predictor.checkpoint import load_predictor
 
     if abs(cfg.predictor.sample_period_s - cfg.channel.broadcast_period_s) > 1e-9:

@@ -13,7 +13,7 @@ from uuvgrukf.dataset import SCHEMA_VERSION, LeaderDataset, read_dataset
 from uuvgrukf.errors import UserError
 from uuvgrukf.io import ensure_writable, write_json_atomic
 from uuvgrukf.predictor.card import card_path
-from uuvgrukf.predictor.checkpoint import save_checkpoint
+from uuvgrukf.predictor.checkpoint import save_checkpoint, sidecar_path
 from uuvgrukf.predictor.coverage import training_ranges
 from uuvgrukf.predictor.features import history_length, make_windows, noisy_windows, resample
 from uuvgrukf.predictor.training import fit, validation_report
@@ -107,6 +107,7 @@ def run_train(cfg: Config) -> dict:
     ds = read_dataset(cfg.paths.dataset)
     ensure_writable(cfg.paths.model)
     ensure_writable(card_path(cfg.paths.model))
+    ensure_writable(sidecar_path(cfg.paths.model))
     if p.target is PredictorTarget.residual:
         return run_train_residual(cfg, ds, start)
     train, val, split = _split(ds, cfg)
