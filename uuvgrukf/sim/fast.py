@@ -12,8 +12,8 @@ for every follower that fuses a lost slot there (what it needs is known before t
 changes only when a slot is fused, the loss mask, and the coasting counter at the slot's stamp), writes the
 predictions where the kernel reads them, and the compiled loop goes on; the other rows run the whole span on
 the pool's threads meanwhile. On channel=acoustic the driver stops every row at every broadcast to decide the
-reception and the arrival steps from the positions then. Otherwise the loop runs in a few long stretches (for
-the progress bar). The kernel keeps, per follower, two saved copies of the estimator's chain state (after the
+reception and the arrival steps from the positions then. Otherwise the loop runs in one stretch, or twenty for
+a progress bar. The kernel keeps, per follower, two saved copies of the estimator's chain state (after the
 newest fused stamp, and the snapshot at the last broadcast) for the fusion at the stamp; see
 ``kernels_nb.chain_save``.
 
@@ -463,8 +463,10 @@ class Prepared:
         parts = (self.sim.plan_rows, pa.phase, pa.cur_base, pa.cur_rows, pa.tv[:, 0], pa.ts[:, 0], st.eta[:, 0],
                  st.eta_dot[:, 0], st.W[:, 0], st.tau[:, 0])
         key = np.concatenate([np.ascontiguousarray(a).reshape(B, -1).view(np.uint8) for a in parts], axis=1)
-        _, first, group = np.unique(key, axis=0, return_index=True, return_inverse=True)
-        return group.reshape(B).astype(np.int64), first.astype(np.int64)
+        seen: dict[bytes, int] = {}  # groups numbered in the order of their first rows
+        group = np.array([seen.setdefault(row.tobytes(), len(seen)) for row in key], np.int64)
+        first = np.flatnonzero(np.r_[True, group[1:] > np.maximum.accumulate(group)[:-1]]).astype(np.int64)
+        return group, first
 
     def _lead(self, group: np.ndarray, first: np.ndarray, steps: int) -> Lead:
         st, G = self.state, first.size
@@ -478,8 +480,8 @@ class Prepared:
         Spans of at most :data:`LEAD_BYTES` of leader tables (usually the whole run): the shared leaders first,
         then the followers of every row in stretches between stops: every broadcast when the link decides there
         (acoustic, a shared medium) or a GRU row exists, every step where some follower fuses a slot when a GRU row
-        exists (the predictions are made there, before the step); otherwise twenty stretches, for the progress
-        bar. Where GRU rows stop at every broadcast and no link decides, the other rows need no stop: they run
+        exists (the predictions are made there, before the step); otherwise twenty stretches, for a progress
+        bar, or one. Where GRU rows stop at every broadcast and no link decides, the other rows need no stop: they run
         the whole span on the pool's threads while this thread takes the GRU rows from stop to stop (their
         predictions are serial), so that two threads help."""
         T, B = self.T, self.B
@@ -491,8 +493,8 @@ class Prepared:
         args = (self.sim, self.ctrl, self.plant_k, self.plant_a, self.est, self.est_k, self.state, self.inputs,
                 self.acc, self.rec, lead)
         stops = {0, T, *range(0, T, span)}
-        if not self.hooks:
-            stops.update(range(0, T, max(1, T // 20)))
+        if progress is not None and not self.hooks:  # twenty stretches for the progress bar; each call costs
+            stops.update(range(0, T, max(1, T // 20)))  # unboxing every argument (a few hundred microseconds)
         if self.hooks or self.decides:
             stops.update(int(k) for k in self.inputs.bstep)
         if self.hooks:
@@ -509,7 +511,8 @@ class Prepared:
         free = np.flatnonzero(~hooked).astype(np.int64) if self.hooks and not self.decides else rows[:0]
         stepped = self.hook_rows if free.size else rows  # the rows taken from stop to stop
         t0 = time.perf_counter()
-        kern(nb.LEADER, 0, 0, 0, first, 0, 0, *args)  # an empty range: compiles, or loads numba's cache
+        if not kern.signatures:  # an empty range: compiles, or loads numba's cache (once per process)
+            kern(nb.LEADER, 0, 0, 0, first, 0, 0, *args)
         compile_s = time.perf_counter() - t0
         pool = ThreadPoolExecutor(n) if n > 1 and B > 1 else None
 
