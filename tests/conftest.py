@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import json
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
+import threading
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -38,7 +43,7 @@ for cfg in (c, replace(c, evaluate=replace(c.evaluate, estimators=['ideal', 'imm
             replace(c, plant=PlantConfig(kind=PlantKind.hydro))):
     simulate(cfg, show_progress=False)
 """
-_warm: dict[str, subprocess.Popen] = {}
+_session: dict = {}  # the warm-up process, the runner thread, the job process now running, the jobs' directory
 
 
 def _early(item) -> bool:
@@ -46,31 +51,41 @@ def _early(item) -> bool:
 
 
 def pytest_collection_modifyitems(config, items):
-    """The kernel-free tests first (in their order), and the kernel compiled beside them when the session also
-    runs others."""
+    """The kernel-free tests first (in their order); when the session also runs others, the kernel compiled beside
+    them, then the :class:`Background` jobs of the modules the session runs, in the order it reaches them."""
     early = [i for i in items if _early(i)]
     rest = [i for i in items if not _early(i)]
     items[:] = early + rest
-    if early and rest and not config.option.collectonly:
-        _warm["proc"] = subprocess.Popen([sys.executable, "-c", WARM_KERNEL], cwd=REPO, stdin=subprocess.DEVNULL,
-                                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    if not (early and rest) or config.option.collectonly:
+        return
+    warm = subprocess.Popen([sys.executable, "-c", WARM_KERNEL], cwd=REPO, stdin=subprocess.DEVNULL,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    order = list(dict.fromkeys(i.path.name for i in rest))
+    jobs = sorted((j for j in _JOBS if j.module in order), key=lambda j: order.index(j.module))
+    for job in jobs:
+        job.scheduled = True
+    _session.update(warm=warm, runner=threading.Thread(target=_run_jobs, args=(warm, jobs), daemon=True))
+    _session["runner"].start()
 
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_runtest_setup(item):
     """Before the first test that may run the compiled loop: wait for the background compile (numba then loads
     the kernel from its cache). Should it have failed, the test compiles the kernel itself and reports why."""
-    proc = _warm.get("proc")
-    if proc is not None and not _early(item):
-        proc.wait()
-        _warm.pop("proc")
+    warm = _session.get("warm")
+    if warm is not None and not _early(item):
+        warm.wait()
+        _session.pop("warm")
 
 
 def pytest_sessionfinish(session):
-    proc = _warm.pop("proc", None)
-    if proc is not None and proc.poll() is None:
-        proc.kill()
-        proc.wait()
+    for key in ("warm", "job"):
+        proc = _session.pop(key, None)
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    if "base" in _session:
+        shutil.rmtree(_session.pop("base"), ignore_errors=True)
 
 
 def short_config(duration_s: float = 60.0, **groups) -> Config:
@@ -162,6 +177,98 @@ def assert_user_error(proc: subprocess.CompletedProcess, *needles: str) -> None:
     assert "Traceback" not in proc.stderr + proc.stdout
     for needle in needles:
         assert needle in lines[0], (needle, lines[0])
+
+
+_JOBS: list[Background] = []
+JOB = """
+import json, sys
+from pathlib import Path
+sys.path.insert(0, sys.argv[1])
+from conftest import run_cli
+out, cwd, commands = Path(sys.argv[2]), Path(sys.argv[3]), json.loads(sys.argv[4])
+done = []
+for command in commands:
+    proc = run_cli(*command, cwd=cwd)
+    done.append([proc.returncode, proc.stdout, proc.stderr])
+    if proc.returncode:
+        break
+out.write_text(json.dumps(done))
+"""
+
+
+class Background:
+    """Commands whose outputs a module fixture only reads (runs, a trained model, reports), run beside the tests:
+    once the kernel's warm-up is done, a second process runs each module's jobs, in the order the session reaches
+    the modules, so that the second core makes them while the first runs the tests before. A module declares its
+    jobs at import (:func:`background`); its fixture's :meth:`result` waits for one, or, where the session did not
+    schedule it (a module run alone), runs it there and then, in this process. ``processes``: every command in a
+    process of its own (:func:`run_cli_process`: what a user runs), else all of them in one (:func:`run_cli`)."""
+
+    def __init__(self, module: str, commands: Sequence[Sequence[str]], processes: bool):
+        self.module, self.commands, self.processes = Path(module).name, [list(c) for c in commands], processes
+        self.scheduled, self.done = False, threading.Event()
+        self.cwd: Path | None = None
+        self.procs: list[subprocess.CompletedProcess] = []
+        self.error: str | None = None
+
+    def run(self, aside: bool) -> None:
+        """Run the commands in a new directory; ``aside``: in the runner thread (a job process, not this one)."""
+        if "base" not in _session:
+            _session["base"] = tempfile.mkdtemp(prefix="uuvgrukf-jobs-")
+        self.cwd = Path(tempfile.mkdtemp(dir=_session["base"]))
+        commands = [[a.replace("{cwd}", str(self.cwd)) for a in c] for c in self.commands]
+        if self.processes or not aside:
+            for command in commands:
+                run = run_cli_process if self.processes else run_cli
+                self.procs.append(run(*command, cwd=self.cwd))
+                if self.procs[-1].returncode:
+                    break
+            return
+        out = self.cwd / ".job.json"
+        env = {**os.environ, "PYTHONWARNINGS": "ignore", "COLUMNS": "200"}
+        proc = _session["job"] = subprocess.Popen(
+            [sys.executable, "-c", JOB, str(REPO / "tests"), str(out), str(self.cwd), json.dumps(commands)],
+            cwd=self.cwd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+            text=True)
+        _, err = proc.communicate()
+        if proc.returncode:
+            self.error = f"job process of {self.module} failed (exit {proc.returncode}): {err[-3000:]}"
+            return
+        self.procs = [subprocess.CompletedProcess(c, code, o, e)
+                      for c, (code, o, e) in zip(commands, json.loads(out.read_text()), strict=False)]
+
+    def result(self) -> tuple[Path, list[subprocess.CompletedProcess]]:
+        """The working directory and each command's CompletedProcess; fails on the first that did not exit 0."""
+        if self.scheduled:
+            self.done.wait()
+        elif not self.done.is_set():
+            self.run(aside=False)
+            self.done.set()
+        assert self.error is None, self.error
+        for proc in self.procs:
+            assert proc.returncode == 0, (proc.args, proc.stdout[-2000:], proc.stderr[-3000:])
+        assert len(self.procs) == len(self.commands)
+        return self.cwd, self.procs
+
+
+def _run_jobs(warm: subprocess.Popen, jobs: list[Background]) -> None:
+    warm.wait()
+    for job in jobs:
+        try:
+            job.run(aside=True)
+        except Exception as exc:  # reported by the fixture that waits for the job
+            job.error = f"{type(exc).__name__}: {exc}"
+        finally:
+            job.done.set()
+
+
+def background(module: str, *commands: Sequence[str], processes: bool = False) -> Background:
+    """Declare a :class:`Background` job of ``module`` (its ``__file__``): ``commands`` are ``uuvgrukf`` command
+    lines (as :func:`run_cli` takes them), run in order in one new directory, ``{cwd}`` in them replaced by its
+    path; the first that fails ends the job."""
+    job = Background(module, commands, processes)
+    sys.modules.get("conftest", sys.modules[__name__])._JOBS.append(job)
+    return job
 
 
 @pytest.fixture

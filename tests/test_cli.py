@@ -9,22 +9,20 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import assert_user_error, run_cli, run_cli_process
+from conftest import assert_user_error, background, run_cli
 
 from uuvgrukf.analysis.metrics import FOLLOWER_METRICS, METRICS
 
+PIPELINE = background(__file__, ("generate", "debug=tiny"), ("train", "debug=tiny"),
+                      ("evaluate", "debug=tiny", "hydra.run.dir=run"), processes=True)
+
 
 @pytest.fixture(scope="module")
-def pipeline(tmp_path_factory):
+def pipeline():
     """generate -> train -> evaluate (all five estimators) on debug=tiny in a fresh directory, each stage as a user
-    runs it (the console script in its own process: the real command line's smoke test)."""
-    cwd = tmp_path_factory.mktemp("pipeline")
-    for stage in ("generate", "train"):
-        proc = run_cli_process(stage, "debug=tiny", cwd=cwd)
-        assert proc.returncode == 0, proc.stderr[-3000:]
-    proc = run_cli_process("evaluate", "debug=tiny", "hydra.run.dir=run", cwd=cwd)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return cwd
+    runs it (the console script in its own process: the real command line's smoke test), made beside the tests
+    (conftest.Background)."""
+    return PIPELINE.result()[0]
 
 
 def test_help_is_instant_and_imports_no_heavy_module():
@@ -170,6 +168,7 @@ def test_missing_dataset_for_train(tmp_path):
     assert not (tmp_path / "data" / "models").exists() or not list((tmp_path / "data" / "models").iterdir())
 
 
+@pytest.mark.slow  # the fast suite checks the same in tests/test_imports.py (an evaluate without a GRU estimator)
 def test_estimators_without_a_model_never_import_torch(pipeline):
     code = (
         "import sys\nfrom uuvgrukf.tasks import run_stage\n"

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import run_cli
+from conftest import background
 
 from uuvgrukf.analysis import estimate as E_
 from uuvgrukf.analysis import stats
@@ -168,16 +168,17 @@ def test_the_building_blocks_on_known_cases():
 EST = ("ideal", "hold", "kf")
 
 
+RUN = background(__file__, ("evaluate", "debug=tiny", "scenario=lawnmower", "evaluate.leader=drawn",
+                            "scenario.duration_s=120", "scenario.lawnmower.leg_length_range=[40,60]",
+                            "evaluate.episodes=3", "channel.loss_rate=0.3", f"evaluate.estimators=[{','.join(EST)}]",
+                            "evaluate.save_timeseries=1", "hydra.run.dir=run"))
+
+
 @pytest.fixture(scope="module")
-def run(tmp_path_factory) -> Path:
-    """A real lawnmower run with drawn plans (manoeuvres within 120 s) and 30 % loss, through the CLI."""
-    cwd = tmp_path_factory.mktemp("estimate")
-    proc = run_cli("evaluate", "debug=tiny", "scenario=lawnmower", "evaluate.leader=drawn", "scenario.duration_s=120",
-                   "scenario.lawnmower.leg_length_range=[40,60]", "evaluate.episodes=3", "channel.loss_rate=0.3",
-                   f"evaluate.estimators=[{','.join(EST)}]", "evaluate.save_timeseries=1", "hydra.run.dir=run",
-                   cwd=cwd)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return cwd / "run"
+def run() -> Path:
+    """A real lawnmower run with drawn plans (manoeuvres within 120 s) and 30 % loss, through the CLI's code path,
+    made beside the tests (conftest.Background)."""
+    return RUN.result()[0] / "run"
 
 
 def _load(run: Path) -> tuple[dict, pd.DataFrame]:

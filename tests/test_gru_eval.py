@@ -7,23 +7,24 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import run_cli
+from conftest import background, run_cli
 
 from uuvgrukf.state import expand_groups
 
 NOISE = [0.5, 0.01, 0.05, 0.002]
 
 
+PATHS = ["paths.dataset={cwd}/leader.parquet", "paths.model={cwd}/gru.pt"]
+TINY_MODEL = background(__file__, *((stage, "debug=tiny", "generate.both_directions=false", *PATHS,
+                                     f"hydra.run.dir={{cwd}}/{stage}") for stage in ("generate", "train")))
+
+
 @pytest.fixture(scope="module")
-def tiny_model(tmp_path_factory):
-    """A right-turn-only tiny dataset and model (so that a left turn is out of its range)."""
-    root = tmp_path_factory.mktemp("tiny")
-    paths = [f"paths.dataset={root / 'leader.parquet'}", f"paths.model={root / 'gru.pt'}"]
-    for stage in ("generate", "train"):
-        proc = run_cli(stage, "debug=tiny", "generate.both_directions=false", *paths,
-                       f"hydra.run.dir={root / stage}", cwd=root)
-        assert proc.returncode == 0, proc.stderr
-    return root, paths
+def tiny_model():
+    """A right-turn-only tiny dataset and model (so that a left turn is out of its range), made beside the tests
+    (conftest.Background)."""
+    root = TINY_MODEL.result()[0]
+    return root, [p.replace("{cwd}", str(root)) for p in PATHS]
 
 
 def evaluate(root, paths, name: str, *overrides: str) -> tuple[pd.DataFrame, dict]:

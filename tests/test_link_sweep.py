@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from conftest import background
 
-from uuvgrukf import api
 from uuvgrukf.report import link_sweep as ls
 from uuvgrukf.report.load import Run, discover
 from uuvgrukf.report.sweep import job_value
@@ -112,17 +112,23 @@ def test_which_sweeps_get_the_section() -> None:
     assert ls.varies_link(bern, value)  # two spacings
 
 
+BASE = ["debug=tiny", "channel=s2c", "scenario=yoyo", "evaluate.leader=drawn", "evaluate.estimators=[hold,kf]",
+        "evaluate.progress=false"]
+SWEEP = background(
+    __file__,
+    *(("evaluate", *BASE, *extra, f"hydra.run.dir={{cwd}}/runs/{name}")
+      for name, extra in (("L10", ["formation.distance=10"]), ("L200", ["formation.distance=200"]),
+                          ("L10_naive", ["formation.distance=10", "kalman.delay_compensation=false"]))),
+    ("report", "{cwd}/runs", "--out", "{cwd}/report"),
+)
+
+
 @pytest.fixture(scope="module")
-def sweep(tmp_path_factory) -> tuple[Path, Path]:
+def sweep() -> tuple[Path, Path]:
     """Three tiny s2c runs on drawn yo-yo leaders (spacing 10 m with and without compensation, 200 m), reported
-    together as one sweep."""
-    root = tmp_path_factory.mktemp("link_sweep")
-    base = ["debug=tiny", "channel=s2c", "scenario=yoyo", "evaluate.leader=drawn", "evaluate.estimators=[hold,kf]",
-            "evaluate.progress=false"]
-    for name, extra in (("L10", ["formation.distance=10"]), ("L200", ["formation.distance=200"]),
-                        ("L10_naive", ["formation.distance=10", "kalman.delay_compensation=false"])):
-        api.evaluate([*base, *extra], run_dir=root / "runs" / name)
-    return root / "runs", api.report([root / "runs"], out=root / "report")
+    together as one sweep; made beside the tests (conftest.Background)."""
+    root = SWEEP.result()[0]
+    return root / "runs", root / "report"
 
 
 def test_link_section_on_a_real_sweep(sweep: tuple[Path, Path]) -> None:

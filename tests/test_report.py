@@ -4,17 +4,14 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import shutil
-import subprocess
-import sys
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import assert_user_error, run_cli
+from conftest import assert_user_error, background, run_cli
 from matplotlib.image import imread
 
 from uuvgrukf.analysis import estimate
@@ -37,36 +34,28 @@ def _ok(proc) -> None:
     assert proc.returncode == 0, (proc.stdout[-2000:], proc.stderr[-3000:])
 
 
-@pytest.fixture(scope="module")
-def work(tmp_path_factory) -> Path:
-    """generate -> train -> evaluate (a run) and a 2-job joblib sweep, once for the module, via the CLI.
+WORK = background(
+    __file__,
+    ("evaluate", "-m", "debug=tiny", "channel.loss_rate=0.1,0.3", "evaluate.estimators=[ideal,kf]",
+     "hydra/launcher=joblib", "hydra.sweep.dir=sweep"),
+    ("generate", "debug=tiny"), ("train", "debug=tiny"), ("evaluate", "debug=tiny", "hydra.run.dir=run"),
+    ("report", "run"),
+)
 
-    The sweep leaves the GRU estimators out (its workers need neither the model nor torch), so it runs
-    beside the generate -> train -> evaluate chain."""
-    cwd = tmp_path_factory.mktemp("report")
-    sweep = subprocess.Popen(
-        [sys.executable, "-c", "from uuvgrukf.cli import main; main()", "evaluate", "-m", "debug=tiny",
-         "channel.loss_rate=0.1,0.3", "evaluate.estimators=[ideal,kf]", "hydra/launcher=joblib",
-         "hydra.sweep.dir=sweep"],
-        cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        env={**os.environ, "PYTHONWARNINGS": "ignore"},
-    )
-    try:
-        for stage in ("generate", "train"):
-            _ok(run_cli(stage, "debug=tiny", cwd=cwd))
-        _ok(run_cli("evaluate", "debug=tiny", "hydra.run.dir=run", cwd=cwd))
-        out, err = sweep.communicate(timeout=300)
-    finally:
-        if sweep.poll() is None:
-            sweep.kill()
-    assert sweep.returncode == 0, (out[-2000:], err[-3000:])
+
+@pytest.fixture(scope="module")
+def work() -> Path:
+    """generate -> train -> evaluate (a run) and its report, and a 2-job joblib sweep, once for the module, via the
+    CLI's code path, made beside the tests (conftest.Background)."""
+    cwd, procs = WORK.result()
     for job in (0, 1):  # a parallel launcher runs each job with one thread (DESIGN §10)
         assert json.loads((cwd / f"sweep/{job}/summary.json").read_text())["threads"] == 1
-    # keys evaluate records (RunInfo, DESIGN §8); filled in here only where this evaluate does not write them yet
-    _patch_summary(cwd / "run", lambda s: s if s.get("model_card") else s | {"model_card": "data/models/gru.json"})
-    for job, rate in ((0, "0.1"), (1, "0.3")):
+    # keys evaluate records (RunInfo, DESIGN §8), which the tests below read
+    assert json.loads((cwd / "run" / "summary.json").read_text())["model_card"] == "data/models/gru.json"
+    for job, rate in ((0, 0.1), (1, 0.3)):
         record = {"keys": ["channel.loss_rate"], "values": {"channel.loss_rate": rate}}
-        _patch_summary(cwd / "sweep" / str(job), lambda s, r=record: s if s.get("sweep") else s | {"sweep": r})
+        assert json.loads((cwd / "sweep" / str(job) / "summary.json").read_text())["sweep"] == record
+    assert procs[-1].stdout.strip().endswith("report.md")  # the run's report
     return cwd
 
 
@@ -79,9 +68,6 @@ def _patch_summary(run: Path, change) -> dict:
 
 @pytest.fixture(scope="module")
 def run_report_dir(work) -> Path:
-    proc = run_cli("report", "run", cwd=work)
-    _ok(proc)
-    assert proc.stdout.strip().endswith("report.md")
     return work / "run" / "report"
 
 
@@ -421,7 +407,11 @@ def test_a_failure_while_building_leaves_the_previous_report_untouched(work, run
     assert {p.relative_to(run): p.read_bytes() for p in (run / "report").rglob("*") if p.is_file()} == previous
     assert sorted(p.name for p in run.iterdir() if p.name.startswith(".")) == []
     monkeypatch.undo()
-    assert run_report([run], None) == first  # a later report replaces the old one whole
+    pd.DataFrame({c: [] for c in ("episode", "estimator", "vehicle", "t")}).to_parquet(run / "timeseries.parquet")
+    assert run_report([run], None) == first  # a later report (now without figures) replaces the old one whole
+    now = {p.relative_to(run) for p in (run / "report").rglob("*") if p.is_file()}
+    figures = {p for p in previous if p.parts[1] == "figures"}
+    assert figures and not figures & now
     assert sorted(p.name for p in run.iterdir() if p.name.startswith(".")) == []
 
 
@@ -436,16 +426,20 @@ def test_the_report_never_replaces_results_or_foreign_files(work, tmp_path):
     assert (tmp_path / "notes" / "todo.txt").read_text() == "keep me\n"
 
 
+KINDS = background(
+    __file__,
+    ("evaluate", "-m", "debug=tiny", "scenario=paper,lawnmower", "evaluate.leader=drawn", "scenario.duration_s=120",
+     "scenario.lawnmower.leg_length_range=[40,60]", "channel.loss_rate=0.3", "evaluate.estimators=[ideal,hold,kf]",
+     "evaluate.save_timeseries=2", "hydra.sweep.dir=sweep"),
+    ("report", "sweep"),
+)
+
+
 @pytest.fixture(scope="module")
-def kinds_sweep(tmp_path_factory) -> Path:
-    """A sweep over two scenario kinds with drawn plans (short lawnmower legs, so the leader turns in 120 s)."""
-    cwd = tmp_path_factory.mktemp("kinds")
-    _ok(run_cli("evaluate", "-m", "debug=tiny", "scenario=paper,lawnmower", "evaluate.leader=drawn",
-                "scenario.duration_s=120", "scenario.lawnmower.leg_length_range=[40,60]", "channel.loss_rate=0.3",
-                "evaluate.estimators=[ideal,hold,kf]", "evaluate.save_timeseries=2", "hydra.sweep.dir=sweep",
-                cwd=cwd))
-    _ok(run_cli("report", "sweep", cwd=cwd))
-    return cwd / "sweep"
+def kinds_sweep() -> Path:
+    """A sweep over two scenario kinds with drawn plans (short lawnmower legs, so the leader turns in 120 s), and
+    its report (conftest.Background)."""
+    return KINDS.result()[0] / "sweep"
 
 
 def test_a_sweep_over_kinds_reports_each_kind(kinds_sweep):
@@ -580,20 +574,26 @@ def test_the_header_names_the_plant_and_the_backend(work, run_report_dir, tmp_pa
     assert "parameter mismatch ±0.2" in header and "simulation backend `numpy`" in header, header
 
 
-def test_a_residual_run_shows_its_design_and_scores_no_gru_claim(work, tmp_path, monkeypatch):
-    """predictor=residual: gru and gru_kf are kf plus a correction. Their paper claims are not measured; the
-    report shows the gains the run used and the card's training, and names the design in the tables."""
-    from uuvgrukf import api
+RESIDUAL = background(
+    __file__,
+    ("generate", "debug=tiny"),
+    ("train", "debug=tiny", "predictor=residual", "paths.model={cwd}/residual.pt", "hydra.run.dir={cwd}/train"),
+    ("evaluate", "debug=tiny", "predictor=residual", "paths.model={cwd}/residual.pt", "evaluate.progress=false",
+     "evaluate.estimators=[ideal,kf,gru,gru_kf]", "hydra.run.dir={cwd}/run"),
+    ("report", "{cwd}/run"),
+)
 
-    model = tmp_path / "residual.pt"
-    monkeypatch.chdir(work)  # in process, the command line's code path (uuvgrukf.api -> uuvgrukf.tasks.run)
-    api.train(["debug=tiny", "predictor=residual", f"paths.model={model}", f"hydra.run.dir={tmp_path / 'train'}"])
-    api.evaluate(["debug=tiny", "predictor=residual", f"paths.model={model}", "evaluate.progress=false",
-                  "evaluate.estimators=[ideal,kf,gru,gru_kf]", f"hydra.run.dir={tmp_path / 'run'}"])
+
+def test_a_residual_run_shows_its_design_and_scores_no_gru_claim():
+    """predictor=residual: gru and gru_kf are kf plus a correction. Their paper claims are not measured; the
+    report shows the gains the run used and the card's training, and names the design in the tables. (Trained,
+    evaluated and reported through the command line's code path, beside the tests: conftest.Background.)"""
+    root, _ = RESIDUAL.result()
+    model = root / "residual.pt"
     card = strict_loads(model.with_suffix(".json").read_text())
-    summary = strict_loads((tmp_path / "run" / "summary.json").read_text())
-    md = run_report([tmp_path / "run"], None).read_text()
-    out = tmp_path / "run" / "report"
+    summary = strict_loads((root / "run" / "summary.json").read_text())
+    out = root / "run" / "report"
+    md = (out / "report.md").read_text()
     header = md.split("\n## ")[0]
     assert "R_gru: not known" not in header and "R_gru: none: the residual design" in header, header
     assert "(GRU design: residual, kf plus a learned correction; not the paper's GRU-only and GRU-KF)" in header

@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import run_cli
+from conftest import background
 from matplotlib.image import imread
 
 from uuvgrukf.config import ChannelConfig, ChannelKind, Fading
 from uuvgrukf.kernels import acoustic
-from uuvgrukf.report import link, run_report, tables
+from uuvgrukf.report import link, tables
 from uuvgrukf.report.document import fmt
 from uuvgrukf.report.load import load_run, read_saved
 from uuvgrukf.sim.link import budget
@@ -26,31 +26,28 @@ from uuvgrukf.sim.link import budget
 T, DELAY = 4.0, 0.5  # the broadcast period and the bernoulli run's channel.delay_s [s]
 
 
-def _evaluate(cwd: Path, name: str, *overrides: str) -> Path:
-    proc = run_cli("evaluate", "debug=tiny", "evaluate.save_timeseries=2", f"hydra.run.dir={name}", *overrides,
-                   cwd=cwd)
-    assert proc.returncode == 0, (proc.stdout[-2000:], proc.stderr[-3000:])
-    return cwd / name
+def _reported_run(*overrides: str):
+    """A debug=tiny run (two episodes saved) in ``run`` and its report, made beside the tests (conftest.Background)."""
+    return background(__file__, ("evaluate", "debug=tiny", "evaluate.save_timeseries=2", "hydra.run.dir=run",
+                                 *overrides), ("report", "{cwd}/run"))
+
+
+QUIET = _reported_run("channel=acoustic", "channel.source_level_db=95", "channel.fading=none",
+                      "evaluate.estimators=[hold,kf]")
+DELAYED = _reported_run(f"channel.delay_s={DELAY}", "evaluate.estimators=[ideal,hold,kf]")
 
 
 @pytest.fixture(scope="module")
-def quiet(tmp_path_factory) -> Path:
+def quiet() -> Path:
     """channel=acoustic with a quiet source and no fading: PER 1/2 near 10 m, so the physics decides packets
     either way and a follower that strays loses them all."""
-    cwd = tmp_path_factory.mktemp("quiet")
-    run = _evaluate(cwd, "run", "channel=acoustic", "channel.source_level_db=95", "channel.fading=none",
-                    "evaluate.estimators=[hold,kf]")
-    run_report([run], None)
-    return run
+    return QUIET.result()[0] / "run"
 
 
 @pytest.fixture(scope="module")
-def delayed(tmp_path_factory) -> Path:
+def delayed() -> Path:
     """channel=bernoulli (10 % loss) with channel.delay_s = 0.5 s; ideal never uses the link."""
-    cwd = tmp_path_factory.mktemp("delayed")
-    run = _evaluate(cwd, "run", f"channel.delay_s={DELAY}", "evaluate.estimators=[ideal,hold,kf]")
-    run_report([run], None)
-    return run
+    return DELAYED.result()[0] / "run"
 
 
 def _png_drawn(path: Path) -> None:

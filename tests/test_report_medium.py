@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import short_config
+from conftest import background, short_config
 
 from uuvgrukf import api
 from uuvgrukf.config import ChannelConfig, ChannelKind, EvaluateConfig, MacKind, validate
@@ -31,12 +31,16 @@ RUNS = {"psk_aloha": ["channel=micromodem_psk", "channel.mac=aloha"],
         "tdma_on": ["channel.loss_rate=0.3", "channel.mac=tdma", "channel.relay=true"]}
 
 
+RUNS_JOB = background(__file__, *(("evaluate", *BASE, *extra, f"hydra.run.dir={{cwd}}/{name}")
+                                  for name, extra in RUNS.items()))
+
+
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory) -> dict[str, Path]:
+def runs() -> dict[str, Path]:
     """Three short runs (6 episodes x 600 s, every episode saved): ALOHA on the PSK modem, TDMA with i.i.d. loss
-    0.3 on every link without and with relay."""
-    root = tmp_path_factory.mktemp("medium_runs")
-    return {name: api.evaluate([*BASE, *extra], run_dir=root / name) for name, extra in RUNS.items()}
+    0.3 on every link without and with relay; made beside the tests (conftest.Background)."""
+    root = RUNS_JOB.result()[0]
+    return {name: root / name for name in RUNS}
 
 
 def test_the_recomputed_timing_causes_are_the_loops_on_every_link():

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import run_cli
+from conftest import background
 from scipy.stats import t as student_t
 
 from uuvgrukf.analysis import stats
@@ -21,14 +21,15 @@ EPISODES = 4
 ESTIMATORS = ("ideal", "hold", "kf")
 
 
+RUN = background(__file__, ("evaluate", "debug=tiny", f"evaluate.episodes={EPISODES}",
+                            f"evaluate.estimators=[{','.join(ESTIMATORS)}]", "hydra.run.dir=run"))
+
+
 @pytest.fixture(scope="module")
-def run(tmp_path_factory) -> Path:
-    """A real ``evaluate debug=tiny`` run through the CLI (no GRU estimator: no training needed)."""
-    cwd = tmp_path_factory.mktemp("stats")
-    proc = run_cli("evaluate", "debug=tiny", f"evaluate.episodes={EPISODES}",
-                   f"evaluate.estimators=[{','.join(ESTIMATORS)}]", "hydra.run.dir=run", cwd=cwd)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return cwd / "run"
+def run() -> Path:
+    """A real ``evaluate debug=tiny`` run through the CLI's code path (no GRU estimator: no training needed), made
+    beside the tests (conftest.Background)."""
+    return RUN.result()[0] / "run"
 
 
 def bootstrap_by_hand(finite: np.ndarray, resamples: int = 2000, seed: int = 0) -> list[float]:
