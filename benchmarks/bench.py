@@ -123,15 +123,25 @@ def scenario(cfg: Config, batch: int, names: list[str]):
 
 
 def package_case(cfg: Config, batch: int, names: list[str], predictor, backend: str = "numba",
-                 label: str | None = None) -> Case:
-    """The package's rollout (streaming metrics, no per-step record) of ``names`` on about ``batch`` rows."""
+                 label: str | None = None, share: bool = True) -> Case:
+    """The package's rollout (streaming metrics, no per-step record) of ``names`` on about ``batch`` rows.
+    ``share=False``: every row simulates its own leader, as the ceiling does (``uuvgrukf.sim.fast.SHARE_LEADER``;
+    the paper scenario's episodes all have the same leader, which the package otherwise simulates once)."""
     p, eta0, eta_dot0, inputs, per = scenario(cfg, batch, names)
     est = build_estimator(cfg, names, per, predictor)
     spec = stream_spec(cfg, p, names, per)
     none = np.zeros(0, np.int64)
+    from uuvgrukf.sim import fast
 
     def run():
-        return rollout(p, est, eta0, eta_dot0, inputs, backend=backend, save_rows=none, stream=spec)
+        before = getattr(fast, "SHARE_LEADER", None)
+        if before is not None:
+            fast.SHARE_LEADER = share
+        try:
+            return rollout(p, est, eta0, eta_dot0, inputs, backend=backend, save_rows=none, stream=spec)
+        finally:
+            if before is not None:
+                fast.SHARE_LEADER = before
 
     return Case(label or "+".join(names), p.batch, p.batch * p.n_steps * p.n_vehicles, run)
 
@@ -343,7 +353,8 @@ def main() -> None:
         for c in cases:
             if c.batch not in ceilings:
                 ceilings[c.batch] = ceiling_case(cfg, c.batch)
-        extra = [ceiling_case(cfg, batch, stream=False)]
+        extra = [ceiling_case(cfg, batch, stream=False),
+                 package_case(cfg, batch, ["ideal"], predictor, label="ideal, a leader per row", share=False)]
         timed = cases + list(ceilings.values()) + extra
         progress(f"   B = {batch}: {', '.join(f'{c.label} (B={c.batch})' for c in timed)}")
         r = dict(zip((f"{c.label}@{c.batch}" for c in timed), best_rates(timed, reps), strict=True))
@@ -357,6 +368,10 @@ def main() -> None:
             print(f"      {c.label:<11} B = {c.batch:>4} {rate:>11,.0f}  {ratio:5.2f}x", flush=True)
             what = "ideal + stream" if c.label == "ideal" else c.label
             targets.append(Target(f"{what}, 1 thread, B = {c.batch}: package / ceiling", ratio, thr, True, "x"))
+        own = r[f"ideal, a leader per row@{batch}"]
+        print(f"      {'ideal, a leader per row':<11} B = {batch:>4} {own:>11,.0f}  {own / ceil:5.2f}x", flush=True)
+        targets.append(Target(f"ideal + stream, a leader per row, B = {batch}: package / ceiling", own / ceil, None,
+                              True, "x"))
     record["one_thread"] = {str(k): v for k, v in rates.items()}
 
     # 3. two threads
