@@ -28,7 +28,7 @@ REPO = Path(__file__).resolve().parents[1]
 KERNEL_FREE = frozenset(f"test_{name}.py" for name in (
     "install", "numba_cache", "training", "acoustic", "interrupt", "train_schedule", "train_stage",
     "config_defaults", "formation", "layers", "kinematics", "features", "mirror", "channel", "hydra_argv",
-    "streams", "io", "current", "stats_rows", "cli_exit"))
+    "streams", "io", "current", "stats_rows", "cli_exit", "kalman", "controller", "current_gm"))
 # the loop's variants the suite runs (uuvgrukf.sim.kernels_nb.kernel: plant=fl or hydro, with or without an IMM
 # row), each compiled by a short run of the default configuration
 WARM_KERNEL = """

@@ -72,6 +72,7 @@ def test_hydro_yaml_sets_every_plant_key_and_its_own_kind():
     assert HYDRO.damping == 0.0 and HYDRO.amplitude == 0.0  # the uncertainty is the mismatch, not MATH S2
 
 
+@pytest.mark.kernel_free
 def test_remus100_numbers_are_those_of_math_2_6():
     m = hydro.remus100()
     assert m.rigid[0] == pytest.approx(31.03, abs=0.01) and m.rigid[3] == pytest.approx(4.03, abs=0.01)
@@ -208,6 +209,7 @@ def fl_and_hydro_120():
     return fl_and_hydro(120.0)
 
 
+@pytest.mark.kernel_free
 def test_hydro_with_no_mismatch_equals_fl_with_no_uncertainty_short(fl_and_hydro_120):
     a, b = fl_and_hydro_120
     np.testing.assert_allclose(b.eta, a.eta, rtol=0, atol=1e-9)
@@ -222,6 +224,7 @@ def test_hydro_with_no_mismatch_equals_fl_with_no_uncertainty_over_the_full_sect
     np.testing.assert_allclose(b.eta_dot, a.eta_dot, rtol=0, atol=1e-9)
 
 
+@pytest.mark.kernel_free
 def test_the_lumped_delta_of_math_s2_adds_on_top_of_the_hydro_plant():
     """With plant.damping and plant.amplitude set, both modes add the same Delta: still one system."""
     fl = run(ideal_cfg(60.0, PlantConfig(), current=False))
@@ -229,6 +232,7 @@ def test_the_lumped_delta_of_math_s2_adds_on_top_of_the_hydro_plant():
     np.testing.assert_allclose(nl.eta, fl.eta, rtol=0, atol=1e-9)
 
 
+@pytest.mark.kernel_free
 def test_holding_tau_instead_of_u_lin_changes_the_run_by_about_a_centimetre(fl_and_hydro_120):
     a, _ = fl_and_hydro_120
     held = run(ideal_cfg(120.0, PlantConfig(kind=PlantKind.hydro, damping=0.0, amplitude=0.0), current=False))
@@ -261,6 +265,7 @@ def top_speed(tau_max) -> tuple[float, float, float]:
     return speed(0), speed(1), speed(2)
 
 
+@pytest.mark.kernel_free
 def test_a_far_away_follower_approaches_at_a_bounded_speed_and_tau_stays_within_its_limits():
     """Started 1e9 m away, mode FL reaches megametres per second; plant=hydro, with its thrust saturated, stays
     below the top speed the limits allow (surge 2.59 m/s, sway 0.46 m/s against the cross-flow drag, heave
@@ -283,6 +288,7 @@ def test_a_far_away_follower_approaches_at_a_bounded_speed_and_tau_stays_within_
     assert np.abs(nu[:, 0]).max() < 1.1 * u_top  # the sway-yaw Coriolis force adds a little surge
 
 
+@pytest.mark.kernel_free
 def test_a_rate_limit_bounds_the_change_of_tau_per_period():
     rate = [20.0, 5.0, 5.0, 1.0, 1.0]
     rec = run(ideal_cfg(30.0, replace(HYDRO, tau_rate_max=rate)))
@@ -322,6 +328,7 @@ def test_changing_the_loss_rate_leaves_the_plants_and_the_leader_unchanged():
     assert not np.array_equal(a.eta[0, -1, 0], a.eta[1, -1, 0])  # episodes draw different plants
 
 
+@pytest.mark.kernel_free
 def test_an_episode_alone_equals_the_same_episode_in_a_batch():
     cfg = ideal_cfg(20.0, HYDRO)
     batch = run(cfg, n=4)
@@ -392,6 +399,7 @@ def test_evaluate_records_tau_saturation_and_the_saturated_fraction(tmp_path):
     (["plant=warp"], "plant"),
     (["plant.mismatch=0.2"], "plant.mismatch"),  # plant=fl has no mismatch
 ])
+@pytest.mark.kernel_free
 def test_bad_plant_input_is_one_error_line_naming_the_key(tmp_path, overrides, needle):
     run_dir = tmp_path / "run"
     proc = run_cli("evaluate", "debug=tiny", "evaluate.estimators=[ideal]", f"hydra.run.dir={run_dir}",

@@ -57,6 +57,7 @@ def filterpy_lost_cycle(o) -> None:
 
 
 @pytest.mark.parametrize("n", [2, 3])
+@pytest.mark.kernel_free
 def test_batched_imm_equals_filterpy_imm_estimator_with_random_losses(n):
     """Every step a broadcast (one IMM cycle per step, as filterpy's predict/update), 40 % of packets lost:
     lost = filterpy's predict without update, then mu <- cbar. X_hat, mu, P_hat and every mode's x, P agree to
@@ -123,6 +124,7 @@ def kf_reference(cfg, leader0, packets, broadcast, received, coast):
 
 
 @pytest.mark.parametrize("model", ["kinematic", "cv"])
+@pytest.mark.kernel_free
 def test_one_mode_imm_equals_the_kf(model):
     """Broadcast every 40 steps, 50 % loss, the coasting rule after 6 s: the one-mode IMM is the KF (1e-12)."""
     cfg = short_config(60.0, kalman=replace(KalmanConfig(), imm_models=[model], imm_q=None, max_coast_s=6.0))

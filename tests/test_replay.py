@@ -56,6 +56,7 @@ def plan_of(cfg):
     return build_params(cfg, nominal_episodes(cfg, 1), with_followers=False)
 
 
+@pytest.mark.kernel_free
 def test_a_noisy_spiral_replays_its_plan_and_the_leader_flies_it(tmp_path):
     """Sampled every 4 s with 0.1 m of noise: position within 0.2 m of the plan and yaw rate within 10 % of the
     plan's, in the plan and in the flown path, away from the ends (where the smoother sees one side only)."""
@@ -167,6 +168,7 @@ def test_repairs_are_logged_and_recorded(tmp_path, caplog):
     assert summary["sha256"] == file_sha256(tmp_path / "dirty.csv") and summary["events"] == list(track.events)
 
 
+@pytest.mark.kernel_free
 def test_a_bad_track_on_the_command_line_is_one_error_line(tmp_path):
     path = write(_dirty(spiral_frame(), "gap"), tmp_path / "gap.csv")
     run = tmp_path / "run"
@@ -177,6 +179,7 @@ def test_a_bad_track_on_the_command_line_is_one_error_line(tmp_path):
 
 
 @pytest.mark.parametrize("mode", [ReplayMode.kinematic, ReplayMode.track])
+@pytest.mark.kernel_free
 def test_generate_cuts_windows_inside_the_tracks_that_match_them(tmp_path, mode):
     from uuvgrukf.dataset import read_dataset
     from uuvgrukf.stages.generate import run_generate
@@ -230,6 +233,7 @@ def test_both_loops_agree_on_a_replay(tmp_path):
         assert not problems, "\n".join(problems)
 
 
+@pytest.mark.kernel_free
 def test_a_kinematic_leader_is_the_recorded_motion_and_a_drawn_one_a_window(tmp_path):
     from uuvgrukf.config import LeaderMode
     from uuvgrukf.stages.coverage import plan_ranges
@@ -254,6 +258,7 @@ def test_a_kinematic_leader_is_the_recorded_motion_and_a_drawn_one_a_window(tmp_
     assert 0.027 < ranges["yaw_rate"][0] <= ranges["yaw_rate"][1] < 0.033
 
 
+@pytest.mark.kernel_free
 def test_a_slow_replay_is_out_of_the_gru_s_distribution_and_the_report_shows_the_track(tmp_path):
     """A 0.3-m/s track (a glider's speed) against a card trained at 1.5 m/s: the coverage check names the speed.
     The run's report has the replay section: the file, the repairs table, the track next to the flown path."""

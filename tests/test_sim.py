@@ -27,6 +27,7 @@ def calm(cfg: Config) -> Config:
                    plant=replace(PlantConfig(), damping=0.0, amplitude=0.0))
 
 
+@pytest.mark.kernel_free
 def test_leader_reproduces_the_helix_without_disturbance():
     cfg = calm(short_config(400.0))
     rec = run(cfg, nominal_episodes(cfg), followers=False)
@@ -39,6 +40,7 @@ def test_leader_reproduces_the_helix_without_disturbance():
     np.testing.assert_allclose(np.diff(z) / cfg.scenario.dt, cfg.scenario.dive_rate, atol=1e-5)
 
 
+@pytest.mark.kernel_free
 def test_leader_tracks_within_a_bound_with_current_and_uncertainty():
     cfg = short_config(400.0)
     rec = run(cfg, nominal_episodes(cfg), followers=False)
@@ -49,6 +51,7 @@ def test_leader_tracks_within_a_bound_with_current_and_uncertainty():
     assert np.abs(radius - cfg.scenario.radius).max() < 0.05
 
 
+@pytest.mark.kernel_free
 def test_batch_invariance_episode_alone_equals_episode_in_a_batch():
     cfg = replace(short_config(60.0), generate=replace(GenerateConfig(), episodes=5))
     eps = draw_episodes(cfg)
@@ -87,6 +90,7 @@ def test_non_finite_state_names_episode_vehicle_and_time():
     assert isinstance(info.value, UserError)
 
 
+@pytest.mark.kernel_free
 def test_any_number_of_followers():
     """N is taken from the formation config: three followers in a row behind the leader."""
     from uuvgrukf.config import FormationConfig
