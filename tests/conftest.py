@@ -1,4 +1,6 @@
-"""Shared test helpers: small configs, a helix leader trajectory, and the real CLI in a subprocess."""
+"""Shared test helpers: small configs, a helix leader trajectory, the CLI in process and in a subprocess; and the
+session's use of two cores: the kernel-free tests first while a second process compiles the kernel, then the
+:class:`Background` jobs (what module fixtures only read) made beside the tests."""
 
 from __future__ import annotations
 
@@ -79,6 +81,7 @@ def pytest_runtest_setup(item):
 
 
 def pytest_sessionfinish(session):
+    _session["stop"] = True  # the runner starts no further job
     for key in ("warm", "job"):
         proc = _session.pop(key, None)
         if proc is not None and proc.poll() is None:
@@ -230,6 +233,8 @@ class Background:
             [sys.executable, "-c", JOB, str(REPO / "tests"), str(out), str(self.cwd), json.dumps(commands)],
             cwd=self.cwd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
             text=True)
+        if _session.get("stop"):  # the session ended as this job started
+            proc.kill()
         _, err = proc.communicate()
         if proc.returncode:
             self.error = f"job process of {self.module} failed (exit {proc.returncode}): {err[-3000:]}"
@@ -254,6 +259,10 @@ class Background:
 def _run_jobs(warm: subprocess.Popen, jobs: list[Background]) -> None:
     warm.wait()
     for job in jobs:
+        if _session.get("stop"):
+            job.error = "the session ended before this job ran"
+            job.done.set()
+            continue
         try:
             job.run(aside=True)
         except Exception as exc:  # reported by the fixture that waits for the job
