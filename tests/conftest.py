@@ -28,7 +28,7 @@ REPO = Path(__file__).resolve().parents[1]
 # module listed wrongly compiles for itself; the first other test waits for the background process, so that no
 # two processes write numba's cache index of one function at once (its read-modify-write would lose an entry).
 KERNEL_FREE = frozenset(f"test_{name}.py" for name in (
-    "install", "numba_cache", "training", "acoustic", "interrupt", "train_schedule", "train_stage",
+    "numba_cache", "training", "acoustic", "interrupt", "train_schedule", "train_stage",
     "config_defaults", "formation", "layers", "kinematics", "features", "mirror", "channel", "hydra_argv",
     "streams", "io", "current", "stats_rows", "cli_exit", "kalman", "controller", "current_gm"))
 # the loop's variants the suite runs (uuvgrukf.sim.kernels_nb.kernel: plant=fl or hydro, with or without an IMM
@@ -45,7 +45,7 @@ for cfg in (c, replace(c, evaluate=replace(c.evaluate, estimators=['ideal', 'imm
             replace(c, plant=PlantConfig(kind=PlantKind.hydro))):
     simulate(cfg, show_progress=False)
 """
-_session: dict = {}  # the warm-up process, the runner thread, the job process now running, the jobs' directory
+_session: dict = {}  # the warm-up process, the job processes running, the jobs' directory, "stop"
 
 
 def _early(item) -> bool:
@@ -62,12 +62,13 @@ def pytest_collection_modifyitems(config, items):
         return
     warm = subprocess.Popen([sys.executable, "-c", WARM_KERNEL], cwd=REPO, stdin=subprocess.DEVNULL,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    order = list(dict.fromkeys(i.path.name for i in rest))
+    order = list(dict.fromkeys(i.path.name for i in items))
     jobs = sorted((j for j in _JOBS if j.module in order), key=lambda j: order.index(j.module))
     for job in jobs:
         job.scheduled = True
-    _session.update(warm=warm, runner=threading.Thread(target=_run_jobs, args=(warm, jobs), daemon=True))
-    _session["runner"].start()
+    _session["warm"] = warm
+    for after, part in ((None, [j for j in jobs if j.at_start]), (warm, [j for j in jobs if not j.at_start])):
+        threading.Thread(target=_run_jobs, args=(after, part), daemon=True).start()
 
 
 @pytest.hookimpl(tryfirst=True)
@@ -81,9 +82,8 @@ def pytest_runtest_setup(item):
 
 
 def pytest_sessionfinish(session):
-    _session["stop"] = True  # the runner starts no further job
-    for key in ("warm", "job"):
-        proc = _session.pop(key, None)
+    _session["stop"] = True  # the runners start no further job
+    for proc in [_session.pop("warm", None), *_session.get("procs", ())]:
         if proc is not None and proc.poll() is None:
             proc.kill()
             proc.wait()
@@ -124,14 +124,18 @@ def helix_leader(
     )
 
 
+_CLI_ENV = {"PYTHONWARNINGS": "ignore", "COLUMNS": "200"}
+
+
+def _cli_argv(args: Sequence[str]) -> list[str]:
+    return [sys.executable, "-c", "from uuvgrukf.cli import main; main()", *args]
+
+
 def run_cli_process(*args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
     """``uuvgrukf ARGS`` as a user runs it (a fresh process, the console script's entry point): for what only a
     process shows (the console script, ``--help``, the imports a command makes, signals)."""
-    env = {**os.environ, "PYTHONWARNINGS": "ignore", "COLUMNS": "200"}
-    return subprocess.run(
-        [sys.executable, "-c", "from uuvgrukf.cli import main; main()", *args],
-        cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env,
-    )
+    return subprocess.run(_cli_argv(args), cwd=cwd, capture_output=True, text=True, timeout=timeout,
+                          env={**os.environ, **_CLI_ENV})
 
 
 def run_cli(*args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
@@ -199,48 +203,68 @@ out.write_text(json.dumps(done))
 """
 
 
-class Background:
-    """Commands whose outputs a module fixture only reads (runs, a trained model, reports), run beside the tests:
-    once the kernel's warm-up is done, a second process runs each module's jobs, in the order the session reaches
-    the modules, so that the second core makes them while the first runs the tests before. A module declares its
-    jobs at import (:func:`background`); its fixture's :meth:`result` waits for one, or, where the session did not
-    schedule it (a module run alone), runs it there and then, in this process. ``processes``: every command in a
-    process of its own (:func:`run_cli_process`: what a user runs), else all of them in one (:func:`run_cli`)."""
+def _spawn(argv: list[str], cwd: Path, env: dict[str, str]) -> subprocess.CompletedProcess:
+    """``argv`` to its end, killed at the session's end (pytest_sessionfinish) should it still run then."""
+    proc = subprocess.Popen(argv, cwd=cwd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    _session.setdefault("procs", set()).add(proc)
+    try:
+        if _session.get("stop"):  # the session ended as this process started
+            proc.kill()
+        out, err = proc.communicate()
+    finally:
+        _session["procs"].discard(proc)
+    return subprocess.CompletedProcess(argv, proc.returncode, out, err)
 
-    def __init__(self, module: str, commands: Sequence[Sequence[str]], processes: bool):
-        self.module, self.commands, self.processes = Path(module).name, [list(c) for c in commands], processes
+
+class Background:
+    """Commands whose outputs a test only reads (runs, a trained model, reports, a compile probe), run beside the
+    tests so that the second core makes them while the first runs the tests before. A module declares its jobs at
+    import (:func:`background`); :meth:`result` waits for one, or, where the session did not schedule it (a module
+    run alone), runs it there and then. The session schedules the jobs of the modules it runs: after the kernel's
+    warm-up, one at a time in the order it reaches their modules; ``at_start`` ones from its start, beside the
+    warm-up (only what never reads or writes the checkout's kernel cache).
+
+    ``kind``: "stages", every command a ``uuvgrukf`` command line, all of them in one job process (:func:`run_cli`;
+    in this process when run there and then); "cli", each in a process of its own (:func:`run_cli_process`: what a
+    user runs); "argv", each a whole command line, run with ``env`` added to the environment. ``{cwd}`` in the
+    commands and in ``env`` is the job's new working directory."""
+
+    def __init__(self, module: str, commands: Sequence[Sequence[str]], kind: str, env: dict[str, str] | None,
+                 at_start: bool):
+        assert kind in ("stages", "cli", "argv"), kind
+        self.module, self.commands, self.kind = Path(module).name, [list(c) for c in commands], kind
+        self.env, self.at_start = dict(env or {}), at_start
         self.scheduled, self.done = False, threading.Event()
         self.cwd: Path | None = None
         self.procs: list[subprocess.CompletedProcess] = []
         self.error: str | None = None
 
     def run(self, aside: bool) -> None:
-        """Run the commands in a new directory; ``aside``: in the runner thread (a job process, not this one)."""
+        """Run the commands in a new directory; ``aside``: in a runner thread (so in processes of their own)."""
         if "base" not in _session:
             _session["base"] = tempfile.mkdtemp(prefix="uuvgrukf-jobs-")
         self.cwd = Path(tempfile.mkdtemp(dir=_session["base"]))
         commands = [[a.replace("{cwd}", str(self.cwd)) for a in c] for c in self.commands]
-        if self.processes or not aside:
-            for command in commands:
-                run = run_cli_process if self.processes else run_cli
-                self.procs.append(run(*command, cwd=self.cwd))
-                if self.procs[-1].returncode:
-                    break
+        env = {**os.environ, **{k: v.replace("{cwd}", str(self.cwd)) for k, v in self.env.items()}}
+        if self.kind == "stages" and aside:
+            out = self.cwd / ".job.json"
+            argv = [sys.executable, "-c", JOB, str(REPO / "tests"), str(out), str(self.cwd), json.dumps(commands)]
+            proc = _spawn(argv, self.cwd, {**env, **_CLI_ENV})
+            if proc.returncode:
+                self.error = f"job process of {self.module} failed (exit {proc.returncode}): {proc.stderr[-3000:]}"
+                return
+            self.procs = [subprocess.CompletedProcess(c, code, o, e)
+                          for c, (code, o, e) in zip(commands, json.loads(out.read_text()), strict=False)]
             return
-        out = self.cwd / ".job.json"
-        env = {**os.environ, "PYTHONWARNINGS": "ignore", "COLUMNS": "200"}
-        proc = _session["job"] = subprocess.Popen(
-            [sys.executable, "-c", JOB, str(REPO / "tests"), str(out), str(self.cwd), json.dumps(commands)],
-            cwd=self.cwd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-            text=True)
-        if _session.get("stop"):  # the session ended as this job started
-            proc.kill()
-        _, err = proc.communicate()
-        if proc.returncode:
-            self.error = f"job process of {self.module} failed (exit {proc.returncode}): {err[-3000:]}"
-            return
-        self.procs = [subprocess.CompletedProcess(c, code, o, e)
-                      for c, (code, o, e) in zip(commands, json.loads(out.read_text()), strict=False)]
+        for command in commands:
+            if self.kind == "stages":
+                self.procs.append(run_cli(*command, cwd=self.cwd))
+            else:
+                argv = _cli_argv(command) if self.kind == "cli" else command
+                self.procs.append(_spawn(argv, self.cwd, {**env, **_CLI_ENV} if self.kind == "cli" else env))
+            if self.procs[-1].returncode:
+                break
 
     def result(self) -> tuple[Path, list[subprocess.CompletedProcess]]:
         """The working directory and each command's CompletedProcess; fails on the first that did not exit 0."""
@@ -256,8 +280,10 @@ class Background:
         return self.cwd, self.procs
 
 
-def _run_jobs(warm: subprocess.Popen, jobs: list[Background]) -> None:
-    warm.wait()
+def _run_jobs(after: subprocess.Popen | None, jobs: list[Background]) -> None:
+    """``jobs`` one at a time, once ``after`` (the kernel's warm-up) has ended."""
+    if after is not None:
+        after.wait()
     for job in jobs:
         if _session.get("stop"):
             job.error = "the session ended before this job ran"
@@ -265,17 +291,17 @@ def _run_jobs(warm: subprocess.Popen, jobs: list[Background]) -> None:
             continue
         try:
             job.run(aside=True)
-        except Exception as exc:  # reported by the fixture that waits for the job
+        except Exception as exc:  # reported by the test that waits for the job
             job.error = f"{type(exc).__name__}: {exc}"
         finally:
             job.done.set()
 
 
-def background(module: str, *commands: Sequence[str], processes: bool = False) -> Background:
-    """Declare a :class:`Background` job of ``module`` (its ``__file__``): ``commands`` are ``uuvgrukf`` command
-    lines (as :func:`run_cli` takes them), run in order in one new directory, ``{cwd}`` in them replaced by its
-    path; the first that fails ends the job."""
-    job = Background(module, commands, processes)
+def background(module: str, *commands: Sequence[str], kind: str = "stages", env: dict[str, str] | None = None,
+               at_start: bool = False) -> Background:
+    """Declare a :class:`Background` job of ``module`` (its ``__file__``): ``commands`` run in order in one new
+    directory; the first that fails ends the job."""
+    job = Background(module, commands, kind, env, at_start)
     sys.modules.get("conftest", sys.modules[__name__])._JOBS.append(job)
     return job
 

@@ -14,7 +14,7 @@ from conftest import assert_user_error, background, run_cli
 from uuvgrukf.analysis.metrics import FOLLOWER_METRICS, METRICS
 
 PIPELINE = background(__file__, ("generate", "debug=tiny"), ("train", "debug=tiny"),
-                      ("evaluate", "debug=tiny", "hydra.run.dir=run"), processes=True)
+                      ("evaluate", "debug=tiny", "hydra.run.dir=run"), kind="cli")
 
 
 @pytest.fixture(scope="module")

@@ -4,14 +4,12 @@ leader shared by the rows of one episode is the same bits as a leader simulated 
 from __future__ import annotations
 
 import json
-import os
-import subprocess
 import sys
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import background
 
 from tests.test_backends import RECORDED, config
 from uuvgrukf.config import ChannelConfig, LeaderMode, ScenarioKind
@@ -19,8 +17,6 @@ from uuvgrukf.sim import fast
 from uuvgrukf.stages import evaluate
 
 pytest.importorskip("numba")
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_shared_leader_equals_the_leader_simulated_per_row(monkeypatch):
@@ -75,14 +71,16 @@ print(json.dumps({n: len(getattr(K, n).signatures) for n in
 """
 
 
-@pytest.mark.kernel_free
-def test_a_configuration_compiles_only_the_plant_and_estimators_it_runs(tmp_path):
-    """plant=fl without an IMM row, compiled from an empty cache in a fresh process: the IMM's and the hydro
-    plant's functions are never typed (numba compiles a callee when it types the call), while the FL plant and
-    the Kalman update are."""
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
-    out = subprocess.run([sys.executable, "-c", PROBE], cwd=ROOT, env=env, check=True, capture_output=True,
-                         text=True)
+# its own empty cache: it never touches the checkout's, so it runs from the session's start, beside the warm-up
+COMPILE = background(__file__, [sys.executable, "-c", PROBE], kind="argv", env={"NUMBA_CACHE_DIR": "{cwd}"},
+                     at_start=True)
+
+
+def test_a_configuration_compiles_only_the_plant_and_estimators_it_runs():
+    """plant=fl without an IMM row, compiled from an empty cache in a fresh process (made beside the tests from
+    the session's start: conftest.Background): the IMM's and the hydro plant's functions are never typed (numba
+    compiles a callee when it types the call), while the FL plant and the Kalman update are."""
+    (out,) = COMPILE.result()[1]
     compiled = json.loads(out.stdout.strip().splitlines()[-1])
     assert compiled["fl_advance"] >= 1 and compiled["kf_update"] >= 1, compiled
     for name in ("imm_step", "log_likelihood", "advance", "thrust", "hydro_accel"):
