@@ -203,15 +203,20 @@ out.write_text(json.dumps(done))
 """
 
 
-def _spawn(argv: list[str], cwd: Path, env: dict[str, str]) -> subprocess.CompletedProcess:
-    """``argv`` to its end, killed at the session's end (pytest_sessionfinish) should it still run then."""
+def _spawn(argv: list[str], cwd: Path, env: dict[str, str], timeout: float = 600) -> subprocess.CompletedProcess:
+    """``argv`` to its end (killed after ``timeout`` seconds, or at the session's end should it still run then)."""
     proc = subprocess.Popen(argv, cwd=cwd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     _session.setdefault("procs", set()).add(proc)
     try:
         if _session.get("stop"):  # the session ended as this process started
             proc.kill()
-        out, err = proc.communicate()
+        try:
+            out, err = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, err = proc.communicate()
+            err += f"\n(killed after {timeout} s)"
     finally:
         _session["procs"].discard(proc)
     return subprocess.CompletedProcess(argv, proc.returncode, out, err)

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import itertools
 import os
-import subprocess
 import sys
 from dataclasses import replace
 
 import numpy as np
 import pytest
+from conftest import background
 
 from tests.conftest import short_config
 from uuvgrukf import runtime
@@ -43,23 +43,30 @@ def test_unset_threads_follow_the_affinity_not_the_machine(monkeypatch):
     assert runtime.resolve_threads(3, parallel_job=False) == 3 and runtime.resolve_threads(None, True) == 1
 
 
-@pytest.mark.parametrize("preset", [None, "ACTIVE"])
-@pytest.mark.parametrize("entry", ["uuvgrukf.tasks", "uuvgrukf.stages.train"])
-@pytest.mark.kernel_free
-def test_openmp_waits_passively_unless_told_otherwise_set_before_torch(preset, entry):
-    """Every entry point, a stage module imported directly included (it imports torch at the top), sets
-    OMP_WAIT_POLICY before torch is imported (OpenMP reads it then): the package's import does it."""
-    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
-    if preset:
-        env["OMP_WAIT_POLICY"] = preset
+def _torch_import_probe(preset: str | None, entry: str):
+    """``import entry`` in a fresh interpreter with OMP_WAIT_POLICY unset or ``preset``, failing should torch be
+    imported before the variable is set; it prints the variable. A subprocess alone: run from the session's start,
+    beside the kernel's warm-up (conftest.Background)."""
     code = (f"import os, sys, builtins; real = builtins.__import__\n"
             f"def imp(name, *a, **k):\n"
             f"    if name == 'torch' and 'torch' not in sys.modules:\n"
             f"        assert os.environ.get('OMP_WAIT_POLICY'), 'torch imported before OMP_WAIT_POLICY was set'\n"
             f"    return real(name, *a, **k)\n"
             f"builtins.__import__ = imp\nimport {entry}\nprint(os.environ.get('OMP_WAIT_POLICY'))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
-    assert out.returncode == 0, out.stderr
+    env = ["OMP_WAIT_POLICY=" + preset] if preset else ["-u", "OMP_WAIT_POLICY"]
+    return background(__file__, ["env", *env, sys.executable, "-c", code], kind="argv", at_start=True)
+
+
+PRESETS, ENTRIES = [None, "ACTIVE"], ["uuvgrukf.tasks", "uuvgrukf.stages.train"]
+PROBES = {(preset, entry): _torch_import_probe(preset, entry) for preset in PRESETS for entry in ENTRIES}
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+@pytest.mark.parametrize("entry", ENTRIES)
+def test_openmp_waits_passively_unless_told_otherwise_set_before_torch(preset, entry):
+    """Every entry point, a stage module imported directly included (it imports torch at the top), sets
+    OMP_WAIT_POLICY before torch is imported (OpenMP reads it then): the package's import does it."""
+    (out,) = PROBES[(preset, entry)].result()[1]  # exit status 0: torch came after the variable
     assert out.stdout.split()[-1] == (preset or "PASSIVE")
 
 
