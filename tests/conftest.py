@@ -77,7 +77,10 @@ def pytest_runtest_setup(item):
     the kernel from its cache). Should it have failed, the test compiles the kernel itself and reports why."""
     warm = _session.get("warm")
     if warm is not None and not _early(item):
-        warm.wait()
+        try:
+            warm.wait(timeout=1200)
+        except subprocess.TimeoutExpired:
+            warm.kill()
         _session.pop("warm")
 
 
