@@ -122,3 +122,12 @@ def test_rows_without_stops_on_their_own_thread_change_no_bit(monkeypatch):
         np.testing.assert_array_equal(getattr(two, name), getattr(one, name), err_msg=name)
     for name, value in one.metrics.items():
         np.testing.assert_array_equal(two.metrics[name], value, err_msg=name)
+
+
+def test_each_variant_has_a_cache_index_of_its_own():
+    """numba's index is read, extended and written back by the process that compiles: two processes compiling two
+    variants that shared one index could point one variant's key at the other's machine code."""
+    from uuvgrukf.sim import kernels_nb as K
+
+    paths = {K.kernel(fl, imm)._cache._cache_file._index_path for fl in (True, False) for imm in (True, False)}
+    assert len(paths) == 4

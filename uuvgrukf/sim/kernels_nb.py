@@ -979,8 +979,7 @@ def kernel(fl: bool, imm: bool):
 _KERNELS: dict = {}
 
 
-def _make_kernel(FL, HAS_IMM):
-    @njit(**JIT)
+def _make_kernel(FL, HAS_IMM):  # compile-time constants of the closure: numba prunes their branches
     def run(part, k0, k1, lk0, rows, b0, b1, S, C, PK, PA, E, K, X, IN, A, R, LD):
         """Steps [k0, k1) of rows ``rows[b0:b1]``; the leader tables of ``LD`` start at step ``lk0``. ``part``
         LEADER: the leader of each group of rows that share one (``LD.group``; ``rows`` one row per group), from the
@@ -1320,4 +1319,8 @@ def _make_kernel(FL, HAS_IMM):
             if bad_k >= 0:
                 X.bad[b, 0], X.bad[b, 1] = bad_k, bad_what
 
-    return run
+    # a cache index of its own per variant (numba names it by the function's qualified name): the index is read,
+    # extended and written back by whoever compiles, so two processes compiling two variants of one index at once
+    # could leave one variant's key pointing at the other's machine code
+    run.__qualname__ = f"kernel_{'fl' if FL else 'hydro'}_{'imm' if HAS_IMM else 'no_imm'}"
+    return njit(**JIT)(run)
