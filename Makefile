@@ -34,7 +34,7 @@ test-slow: $(STAMP) ## only the slow checks: full 1500 s scenarios, submitit
 lint: $(STAMP) ## ruff
 	$(BIN)/ruff check uuvgrukf tests benchmarks
 
-bench: $(STAMP) ## issue 22 targets against the ceiling loop and numpy, in one process (ARGS: --quick --suite --json PATH)
+bench: $(STAMP) ## issue 22 targets against the ceiling loop and numpy, in one process (ARGS: --quick --skip-suite --json PATH)
 	$(BIN)/python benchmarks/bench.py $(ARGS)
 
 demo: $(STAMP) ## the whole pipeline on defaults: generate -> train -> evaluate -> report

@@ -14,13 +14,13 @@ The paper scenario (the default config: N = 3 vehicles, Bernoulli loss at channe
    ``NUMBA_CACHE_DIR``) and from that cache: the ``compile_s`` the package reports and the process's wall time;
 5. the default ``uuvgrukf evaluate`` (20 episodes x 5 estimators x 1500 s) as a user runs it: wall and peak RSS
    (needs the trained GRU at data/models/gru.pt, which ``make demo`` makes);
-6. with ``--suite``: the fast test suite's wall time (``pytest -m "not slow"``);
+6. the fast test suite's wall time (``pytest -m "not slow"``; ``--skip-suite`` skips it, ``--quick`` too);
 7. for reference, the numpy loop against the compiled one (ideal and the paper's five, B <= 256).
 
 Then the table: target | measured | threshold | met/missed. The GRU rows use the trained model when
 data/models/gru.pt exists, else a linear-extrapolation stand-in (``Extrapolating``; the header says which).
 
-Usage: python benchmarks/bench.py [--duration 200] [--reps 3] [--skip-evaluate] [--suite] [--quick] [--json PATH]
+Usage: python benchmarks/bench.py [--duration 200] [--reps 3] [--skip-evaluate] [--skip-suite] [--quick] [--json PATH]
 """
 
 from __future__ import annotations
@@ -296,7 +296,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=None, help="simulated seconds per timed rollout (200)")
     ap.add_argument("--reps", type=int, default=None, help="alternating rounds per case, the best kept (3)")
     ap.add_argument("--skip-evaluate", action="store_true", help="skip the default-evaluate timing")
-    ap.add_argument("--suite", action="store_true", help="also time the fast test suite (minutes)")
+    ap.add_argument("--skip-suite", action="store_true", help="do not time the fast test suite (5 minutes)")
     ap.add_argument("--quick", action="store_true", help="tiny sizes: a smoke check of every section")
     ap.add_argument("--json", type=Path, default=None, help="write every measured number to this file")
     args = ap.parse_args()
@@ -435,7 +435,7 @@ def main() -> None:
 
     # 6. the fast suite
     print("\n6. the fast test suite", flush=True)
-    if args.suite:
+    if not (args.skip_suite or quick):
         progress("   pytest -q -m 'not slow' -p no:cacheprovider")
         wall, last, rc = suite_time()
         record["suite"] = {"wall_s": wall, "summary": last, "returncode": rc}
@@ -443,8 +443,9 @@ def main() -> None:
         targets.append(Target("fast test suite", wall, 240.0, False, " s",
                               note="" if rc == 0 else f"failed ({last})"))
     else:
-        print("   not measured: pass --suite", flush=True)
-        targets.append(Target("fast test suite", None, 240.0, False, " s", "not measured: pass --suite"))
+        why = "not measured (--quick)" if quick else "not measured (--skip-suite)"
+        print(f"   {why}", flush=True)
+        targets.append(Target("fast test suite", None, 240.0, False, " s", why))
 
     # 7. numpy reference
     print("\n7. the numpy loop against the compiled one, one thread (vehicle-steps/s, for reference)", flush=True)
