@@ -549,7 +549,9 @@ class Prepared:
                     while heap[0] <= a:
                         heapq.heappop(heap)
                     b = heap[0]
-                    for fut in blocks(stepped, a, b, s0, threads=n - n_free if free.size else n):
+                    # every thread once the other rows are through the span
+                    busy = any(not fut.done() for fut in background)
+                    for fut in blocks(stepped, a, b, s0, threads=n - n_free if busy else n):
                         fut.result()
                     if progress is not None:
                         progress(b)
