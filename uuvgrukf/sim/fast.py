@@ -2,28 +2,27 @@
 accumulators and the saved record into the tuples :mod:`uuvgrukf.sim.kernels_nb` reads, and runs the compiled
 loop: the one compiled for this configuration (``kernels_nb.kernel``: the plant's mode, an IMM row or not).
 
-Estimator state is initialised by the estimators' own ``init`` (numpy) and scattered into row-indexed arrays
-by each estimator's :class:`Packer`, so both backends start from the same numbers. The rows that share a leader
-(the estimators of one episode) share one simulated leader: a first pass of the kernel moves each group's leader
-over a span of steps into tables, a second moves every row's followers, reading them. The followers run from stop
-to stop when a GRU row exists, a stop being every broadcast instant and every step where some follower fuses a
-slot (its arrival, :mod:`uuvgrukf.sim.delivery`): before such a step the driver asks torch, in ONE batched call,
-for every follower that fuses a lost slot there (what it needs is known before the step: the history, which
-changes only when a slot is fused, the loss mask, and the coasting counter at the slot's stamp), writes the
-predictions where the kernel reads them, and the compiled loop goes on; the other rows run the whole span on
-the pool's threads meanwhile. On channel=acoustic the driver stops every row at every broadcast to decide the
-reception and the arrival steps from the positions then. Otherwise the loop runs in one stretch, or twenty for
-a progress bar. The kernel keeps, per follower, two saved copies of the estimator's chain state (after the
-newest fused stamp, and the snapshot at the last broadcast) for the fusion at the stamp; see
-``kernels_nb.chain_save``.
+Estimator state is initialised by the estimators' own ``init`` (numpy) and scattered into row-indexed arrays by each
+estimator's ``Packer`` (:mod:`uuvgrukf.sim.packing`), so both backends start from the same numbers. The rows that
+share a leader (the estimators of one episode) share one simulated leader: a first pass of the kernel moves each
+group's leader over a span of steps into tables, a second moves every row's followers, reading them. The followers
+run from stop to stop when a GRU row exists, a stop being every broadcast instant and every step where some follower
+fuses a slot (its arrival, :mod:`uuvgrukf.sim.delivery`): before such a step the driver asks the predictor, in ONE
+batched call, for every follower that fuses a lost slot there (what it needs is known before the step: the history,
+which changes only when a slot is fused, the loss mask, and the coasting counter at the slot's stamp), writes the
+predictions where the kernel reads them, and the compiled loop goes on; the other rows run the whole span on the
+pool's threads meanwhile. On channel=acoustic the driver stops every row at every broadcast to decide the reception
+and the arrival steps from the positions then. Otherwise the loop runs in one stretch, or twenty for a progress bar.
+The kernel keeps, per follower, two saved copies of the estimator's chain state (after the newest fused stamp, and
+the snapshot at the last broadcast) for the fusion at the stamp; see ``kernels_nb.chain_save``.
 
 Adding an estimator to the compiled loop: (1) its numpy class in :mod:`uuvgrukf.estimators` (the reference);
 (2) in ``kernels_nb``, a row code and its step: a branch in the kernel's silent path and in ``follower_step``
 (or, like the IMM, a function the kernel calls itself, behind a compile-time flag of ``kernel`` so that other
-configurations never compile it), with its state in :data:`State` if it needs arrays of its own; (3) here, a
-:class:`Packer` (its code, parameters into :class:`Packed`, initial state into :data:`State`) in
-:data:`PACKERS`; (4) an equality case in ``tests/test_backends.py``. The kernel holds one parameter set per
-family: :func:`supports` refuses a second block of a family (numpy runs it).
+configurations never compile it), with its state in :data:`State` if it needs arrays of its own; (3) a ``Packer``
+in :mod:`uuvgrukf.sim.packing` (its code, parameters into ``Packed``, initial state into :data:`State`), listed in
+its ``PACKERS``; (4) an equality case in ``tests/test_backends.py``. The kernel holds one parameter set per family:
+``packing.supports`` refuses a second block of a family (numpy runs it).
 """
 
 from __future__ import annotations
@@ -35,21 +34,16 @@ import time
 from collections import namedtuple
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from uuvgrukf.estimators.base import Ideal, Stacked
-from uuvgrukf.estimators.imm import IMM
-from uuvgrukf.estimators.kf_backends import BatchedKF
-from uuvgrukf.estimators.residual_family import ResidualBelief, ResidualFamily
-from uuvgrukf.estimators.strategies import Hold, KalmanFamily
+from uuvgrukf.estimators.residual_family import ResidualBelief
 from uuvgrukf.kernels.hydro import linearising_tau
-from uuvgrukf.kernels.kalman import transition_matrix
 from uuvgrukf.sim import kernels_nb as nb
 from uuvgrukf.sim.delivery import events
 from uuvgrukf.sim.kernels_nb import Est
 from uuvgrukf.sim.medium import decide_frame
+from uuvgrukf.sim.packing import Packed, UnsupportedError, blocks_of, packer_for, supports
 from uuvgrukf.sim.params import SimParams
 
 Sim = namedtuple("Sim", "dt T N F first_after tol age_edges band last_change period plan_rows plan_eta plan_dot "
@@ -60,7 +54,7 @@ PlantK = namedtuple("PlantK", "mode substeps damping frequency lumped has_curren
 PlantA = namedtuple("PlantA", "pv phase cur_base tv ts cur_tab cur_rows prof")  # pv rows: kernels_nb.SIN ... CUR_GAINS
 EstK = namedtuple("EstK", "dt coast L slot H fill_s fill_steps n_modes compensate")
 # cx .. cint: two saved copies of each follower's chain state (0: after the newest fused stamp, 1: the snapshot at
-# the last broadcast; kernels_nb.chain_copy); done, stamp_k, c_ok, c_slot: the delivery layer's bookkeeping
+# the last broadcast; kernels_nb.chain_save); done, stamp_k, c_ok, c_slot: the delivery layer's bookkeeping
 State = namedtuple("State", "eta eta_dot W tau x P nu since count hist flags corr predicted imm_x imm_P imm_nu "
                             "imm_mu interact bad done stamp_k c_ok c_slot cx cP cnu csince cix ciP cinu cimu cint")
 Inputs = namedtuple("Inputs", "broadcast bindex received noise gru_z gru_need arrival sent bstep")
@@ -73,41 +67,9 @@ Rec = namedtuple("Rec", "save_idx eta eta_dot eta_d eta_dot_d u_lin tau saturate
 
 log = logging.getLogger("uuvgrukf")
 SWITCH_CODES = {"sat": 0, "tanh": 1, "sign": 2}
-TRANSITION_CODES = {"kinematic": 0, "cv": 1}
 BLOCKS_PER_THREAD = 4  # row blocks per loop thread (row_blocks)
 SHARE_LEADER = True  # rows whose leader inputs are equal share one simulated leader (False: one per row)
 LEAD_BYTES = 64 * 2 ** 20  # the leader tables' budget: stretches are cut so that they fit
-
-
-class UnsupportedError(ValueError):
-    """What the numba backend cannot run (the filterpy KF backend, a foreign estimator)."""
-
-
-def _blocks(estimator) -> list[tuple[object, np.ndarray]]:
-    if isinstance(estimator, Stacked):
-        return list(estimator.blocks)
-    return [(estimator, None)]
-
-
-def supports(estimator) -> str | None:
-    """None if the numba backend can run ``estimator``, else why not."""
-    for est, _ in _blocks(estimator):
-        if isinstance(est, KalmanFamily | ResidualFamily) and not isinstance(est.backend, BatchedKF):
-            return "kalman.backend=filterpy (the oracle) runs in Python only"
-        if not any(isinstance(est, cls) for cls, _ in PACKERS):
-            return f"estimator {type(est).__name__} has no compiled version"
-    # the kernel holds one parameter set per family (Q, R, transition, history length) and one coasting limit: a
-    # second block of a family, or two limits, would silently take the other's
-    families = [type(est).__name__ for est, _ in _blocks(estimator) if isinstance(est, KalmanFamily | ResidualFamily
-                                                                                    | IMM)]
-    twice = sorted({f for f in families if families.count(f) > 1})
-    if twice:
-        return f"two {twice[0]} blocks (the compiled loop holds one parameter set per estimator family)"
-    coasts = {est.max_coast_steps for est, _ in _blocks(estimator) if isinstance(est, KalmanFamily | ResidualFamily
-                                                                                 | IMM)}
-    if len(coasts) > 1:
-        return "blocks with different coasting limits (the compiled loop holds one)"
-    return None
 
 
 def _empty(*shape, dtype=float):
@@ -117,151 +79,6 @@ def _empty(*shape, dtype=float):
 def _c(a, dtype=float) -> np.ndarray:
     """C-contiguous, writeable, of ``dtype``: one array type for every call, so one compiled specialisation."""
     return np.require(np.asarray(a, dtype=dtype), dtype, ["C", "W", "A"])
-
-
-@dataclass
-class Packed:
-    """The kernel's estimator parameters as the packers fill them: per row its code and mode, one parameter set
-    per family (index 0 the Kalman family, 1 the residual family, 2 the IMM's R), the IMM's modes, one coasting
-    limit, and the hooks the driver calls before a step that fuses a lost slot."""
-
-    code: np.ndarray
-    mode: np.ndarray
-    trans: np.ndarray
-    Q: np.ndarray
-    R_true: np.ndarray
-    R_gru: np.ndarray
-    A: np.ndarray
-    dt: float
-    coast: int = -1
-    L: int = 1
-    slot: int = 1
-    H: int = 1
-    fill_s: float = 0.0
-    fill_steps: int = 1
-    n_modes: int = 1
-    mode_trans: np.ndarray = field(default_factory=lambda: np.zeros(1, np.int64))
-    Qm: np.ndarray = field(default_factory=lambda: np.zeros((1, 10, 10)))
-    M: np.ndarray = field(default_factory=lambda: np.ones((1, 1)))
-    extra_names: tuple[str, ...] = ()
-    hooks: list = field(default_factory=list)
-
-    @classmethod
-    def empty(cls, B: int, dt: float) -> Packed:
-        return cls(np.zeros(B, np.int64), np.zeros(B, np.int64), np.zeros(2, np.int64), np.zeros((2, 10, 10)),
-                   np.zeros((3, 10, 10)), np.zeros((10, 10)), transition_matrix(dt), dt, fill_s=dt)
-
-    def coast_from(self, est) -> None:
-        if est.max_coast_steps is not None:
-            self.coast = int(est.max_coast_steps)
-
-
-class Packer:
-    """How one estimator class enters the compiled loop: its rows' code in the kernel (``kernels_nb.IDEAL`` ...),
-    its parameters (``params``: into :class:`Packed`) and its initial state (``scatter``: what its numpy ``init``
-    returns, into the row arrays of :data:`State`), so that both backends start from the same numbers."""
-
-    code = -1
-
-    def params(self, est, rows: np.ndarray, p: Packed) -> None:
-        p.code[rows] = self.code
-
-    def scatter(self, b0, rows: np.ndarray, st: State, L: int) -> None:
-        """Nothing to scatter (the ideal estimator keeps no state)."""
-
-
-class IdealPacker(Packer):
-    code = nb.IDEAL
-
-
-class HoldPacker(Packer):
-    code = nb.HOLD
-
-    def params(self, est, rows, p):
-        super().params(est, rows, p)
-        p.mode[rows] = int(est.stop)  # the kernel's HOLD mode 1: a stopped leader at the packet's pose
-
-    def scatter(self, b0, rows, st, L):
-        st.x[rows] = b0
-
-
-class KalmanPacker(Packer):
-    """The Kalman family (kf, gru, gru_kf: parameter set 0); :class:`ResidualPacker` the residual family (1)."""
-
-    code, fam = nb.KALMAN, 0
-
-    def params(self, est, rows, p):
-        bk = est.backend
-        if not np.array_equal(bk.A, p.A) or bk.substeps != 1 or abs(bk.dt - p.dt) > 1e-12:
-            raise UnsupportedError("the compiled KF assumes A of MATH Eq. 43 on the control period")
-        super().params(est, rows, p)
-        p.trans[self.fam] = TRANSITION_CODES[bk.transition]
-        p.Q[self.fam] = np.broadcast_to(bk.Q, (10, 10))
-        p.R_true[self.fam] = est.R_true
-        p.coast_from(est)
-        p.L = max(p.L, est.L)
-        self.family_params(est, rows, p)
-
-    def family_params(self, est, rows, p):
-        p.mode[rows] = [{"kf": nb.M_KF, "gru": nb.M_GRU, "gru_kf": nb.M_GRU_KF}[m] for m in est.modes]
-        if est.R_gru is not None:
-            p.R_gru = np.asarray(est.R_gru, float)
-        if est.uses_gru:
-            p.hooks.append(("kalman", est, rows))
-
-    def scatter(self, b0, rows, st, L):
-        st.x[rows], st.P[rows], st.nu[rows], st.since[rows] = b0.x, b0.P, b0.nu, b0.since
-        st.count[rows] = b0.count
-        hist = b0.history
-        st.hist[rows, :, L - hist.shape[2]:] = hist
-
-
-class ResidualPacker(KalmanPacker):
-    code, fam = nb.RESIDUAL, 1
-
-    def family_params(self, est, rows, p):
-        p.slot, p.H = est.slot, est.H
-        p.fill_s = float(est.predictor.sample_period_s)
-        p.fill_steps = max(1, round(p.fill_s / p.dt))
-        p.hooks.append(("residual", est, rows))
-
-    def scatter(self, b0, rows, st, L):
-        super().scatter(b0, rows, st, L)
-        st.flags[rows], st.corr[rows], st.predicted[rows] = b0.flags, b0.corrections, b0.predicted
-
-
-class IMMPacker(Packer):
-    code = nb.IMM
-
-    def params(self, est, rows, p):
-        m = est.params
-        if not all(np.array_equal(a, p.A) for a in m.A):
-            raise UnsupportedError("the compiled IMM assumes A of MATH Eq. 43 on the control period")
-        super().params(est, rows, p)
-        p.n_modes, p.R_true[2] = m.n, est.R_true
-        p.coast_from(est)
-        # a mode's label is its model name, numbered where a model repeats (imm.mode_labels)
-        p.mode_trans = np.array([TRANSITION_CODES[label.rstrip("0123456789")] for label in m.names], np.int64)
-        p.Qm, p.M = np.asarray(m.Q, float), np.asarray(m.M, float)
-        p.extra_names = est.extra_names
-
-    def scatter(self, b0, rows, st, L):
-        st.imm_x[rows], st.imm_P[rows], st.imm_nu[rows] = b0.x, b0.P, b0.nu
-        st.imm_mu[rows], st.since[rows] = b0.mu, b0.since
-        st.interact[rows] = b0.interact
-
-
-# the compiled estimators by class, the first that matches (see the module docstring to add one)
-PACKERS: tuple[tuple[type, Packer], ...] = ((Ideal, IdealPacker()), (Hold, HoldPacker()),
-                                             (ResidualFamily, ResidualPacker()), (KalmanFamily, KalmanPacker()),
-                                             (IMM, IMMPacker()))
-
-
-def packer_for(est) -> Packer:
-    for cls, packer in PACKERS:
-        if isinstance(est, cls):
-            return packer
-    raise UnsupportedError(f"estimator {type(est).__name__} has no compiled version")
 
 
 class Prepared:
@@ -364,7 +181,7 @@ class Prepared:
     def _estimators(self, estimator, eta0, eta_dot0, params: SimParams, dt: float, compensate: bool) -> None:
         p = Packed.empty(self.B, dt)
         self._blocks = [(packer_for(est), est, np.arange(self.B) if rows is None else np.asarray(rows))
-                        for est, rows in _blocks(estimator)]
+                        for est, rows in blocks_of(estimator)]
         for packer, est, rows in self._blocks:
             packer.params(est, rows, p)
         self.est = Est(p.code, p.mode, p.trans, p.Q, p.R_true, p.R_gru, _c(p.mode_trans, np.int64), _c(p.Qm),
