@@ -897,6 +897,17 @@ def chain_load(j, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx
 
 # ---------------------------------------------------------------- the loop
 
+@njit(**JIT)
+def put(dst, src):
+    """``dst[:] = src`` for two 1-D arrays of one size (the callers' ``reshape(-1)`` views, which never copy),
+    element by element. numba's array assignment compiles, for each pair of ranks, a shape-mismatch error
+    formatted with its string machinery: 8-10 s of the cold compile, for a write-back that cannot mismatch (the
+    row copies are taken from the same arrays)."""
+    for i in range(dst.shape[0]):
+        dst[i] = src[i]
+
+
+
 # the accumulator fields in the order of the slot offsets ``offs`` the driver passes (uuvgrukf.analysis.stream.LAYOUT)
 ACC_ORDER = ("last_out", "max_after", "sumsq", "jit_max", "jit_sumsq", "prev_e", "d_sumsq", "d_max", "bp_sum",
              "bp_max", "bp_n", "prev_d", "last_rx", "ph_pos_sumsq", "ph_pos_max", "ph_est_sumsq", "ph_est_max", "ph_n",
@@ -1307,15 +1318,36 @@ def _make_kernel(FL, HAS_IMM):  # compile-time constants of the closure: numba p
                 tau_s[0, j] = LD.tau_s[g, j]
                 for c in range(W.shape[2]):
                     W[0, j, c] = LD.W[g, j, c]
-            # write the row's state back
-            X.eta[b], X.eta_dot[b], X.W[b], X.tau[b] = eta, ed, W, tau_s
-            X.x[b], X.P[b], X.nu[b], X.since[b], X.count[b] = x, P, nu, since, count
-            X.hist[b], X.flags[b] = hist, flags
-            X.imm_x[b], X.imm_P[b], X.imm_nu[b], X.imm_mu[b] = imm_x, imm_P, imm_nu, imm_mu
-            X.interact[b] = interact
-            X.done[b], X.stamp_k[b], X.c_ok[b], X.c_slot[b] = done, stamp_k, c_ok, c_slot
-            X.cx[b], X.cP[b], X.cnu[b], X.csince[b] = cx, cP, cnu, csince
-            X.cix[b], X.ciP[b], X.cinu[b], X.cimu[b], X.cint[b] = cix, ciP, cinu, cimu, cint
+            # write the row's state back, flat: put compiles once per dtype
+            put(X.eta[b].reshape(-1), eta.reshape(-1))
+            put(X.eta_dot[b].reshape(-1), ed.reshape(-1))
+            put(X.W[b].reshape(-1), W.reshape(-1))
+            put(X.tau[b].reshape(-1), tau_s.reshape(-1))
+            put(X.x[b].reshape(-1), x.reshape(-1))
+            put(X.P[b].reshape(-1), P.reshape(-1))
+            put(X.nu[b].reshape(-1), nu.reshape(-1))
+            put(X.since[b].reshape(-1), since.reshape(-1))
+            put(X.count[b].reshape(-1), count.reshape(-1))
+            put(X.hist[b].reshape(-1), hist.reshape(-1))
+            put(X.flags[b].reshape(-1), flags.reshape(-1))
+            put(X.imm_x[b].reshape(-1), imm_x.reshape(-1))
+            put(X.imm_P[b].reshape(-1), imm_P.reshape(-1))
+            put(X.imm_nu[b].reshape(-1), imm_nu.reshape(-1))
+            put(X.imm_mu[b].reshape(-1), imm_mu.reshape(-1))
+            put(X.interact[b].reshape(-1), interact.reshape(-1))
+            put(X.done[b].reshape(-1), done.reshape(-1))
+            put(X.stamp_k[b].reshape(-1), stamp_k.reshape(-1))
+            put(X.c_ok[b].reshape(-1), c_ok.reshape(-1))
+            put(X.cx[b].reshape(-1), cx.reshape(-1))
+            put(X.cP[b].reshape(-1), cP.reshape(-1))
+            put(X.cnu[b].reshape(-1), cnu.reshape(-1))
+            put(X.csince[b].reshape(-1), csince.reshape(-1))
+            put(X.cix[b].reshape(-1), cix.reshape(-1))
+            put(X.ciP[b].reshape(-1), ciP.reshape(-1))
+            put(X.cinu[b].reshape(-1), cinu.reshape(-1))
+            put(X.cimu[b].reshape(-1), cimu.reshape(-1))
+            put(X.cint[b].reshape(-1), cint.reshape(-1))
+            X.c_slot[b] = c_slot
             if bad_k >= 0:
                 X.bad[b, 0], X.bad[b, 1] = bad_k, bad_what
 
