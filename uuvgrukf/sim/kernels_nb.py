@@ -32,6 +32,10 @@ from numba import njit
 Est = namedtuple("Est", "code mode trans Q R_true R_gru mode_trans Qm M")
 
 JIT = {"cache": True, "error_model": "numpy", "nogil": True}
+# the helpers allocate nothing, so they run without numba's reference counting: a compiled call increfs every array
+# it is passed (namedtuple fields included) on entry and decrefs it on return, atomically, which was 12 % of a
+# rollout of the paper's five estimators. The caller holds the references for the call's duration.
+LEAF = {**JIT, "_nrt": False}
 TWO_PI = 2.0 * np.pi
 LOG_2PI = float(np.log(2.0 * np.pi))
 
@@ -77,7 +81,7 @@ def ned_rate(w, ie, nu, io):
     w[io, 4] = nu[4] / ct
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def kinematic_mean(x, nu, horizon, substeps, out, w):
     """``kalman.propagate_mean_kinematic``: RK4 of eta_dot = J(eta) nu over ``horizon`` in ``substeps`` steps,
     then eta_dot = J(eta) nu. ``x (10,) -> out (10,)``; ``w (6, 5)`` scratch rows: 0 eta, 1-4 k1-k4, 5 stage."""
@@ -103,7 +107,7 @@ def kinematic_mean(x, nu, horizon, substeps, out, w):
         out[5 + j] = w[1, j]
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def mean(x, nu, trans, dt, out, w):
     """The mean transition of ``kalman.mean_transition``: Variant B (kinematic) or Variant A (x <- A x)."""
     if trans == T_KIN:
@@ -117,7 +121,7 @@ def mean(x, nu, trans, dt, out, w):
 
 # ---------------------------------------------------------------- Kalman filter (kernels/kalman.py)
 
-@njit(**JIT)
+@njit(**LEAF)
 def predict_cov(P, dt, Q, M1):
     """P <- A P A^T + Q (``kalman.predict_covariance``) with A = [[I, dt I], [0, I]], in place; M1 scratch."""
     for i in range(10):
@@ -129,7 +133,7 @@ def predict_cov(P, dt, Q, M1):
             P[i, j] = v + Q[i, j]
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def matmul(A, B, out):
     n, m, p = A.shape[0], A.shape[1], B.shape[1]
     for i in range(n):
@@ -140,7 +144,7 @@ def matmul(A, B, out):
             out[i, j] = s
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def matmul_t(A, B, out):
     """A @ B^T."""
     n, m, p = A.shape[0], A.shape[1], B.shape[0]
@@ -152,7 +156,7 @@ def matmul_t(A, B, out):
             out[i, j] = s
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def solve_into(Amat, rhs, n):
     """Solve Amat X = rhs in place (LU with partial pivoting; ``rhs`` becomes X). Amat is destroyed."""
     m = rhs.shape[1]
@@ -184,7 +188,7 @@ def solve_into(Amat, rhs, n):
             rhs[c, j] = s / Amat[c, c]
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def kf_update(x, P, z, R, w):
     """The Joseph-form update of ``kalman.update`` with H = I10, in place (angles of y wrapped).
     ``w (6, 10, 10)`` scratch."""
@@ -219,7 +223,7 @@ def kf_update(x, P, z, R, w):
             P[i, j] = S[i, j] + X[i, j]
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def log_likelihood(x, P, z, R, w):
     """``imm.log_likelihood``: log N(wrap(z - x); 0, P + R) via the Cholesky factor. ``w (2, 10, 10)``."""
     L, y = w[0], w[1][0]
@@ -249,7 +253,7 @@ def log_likelihood(x, P, z, R, w):
 
 # ---------------------------------------------------------------- formation, current, controller
 
-@njit(**JIT)
+@njit(**LEAF)
 def follower_desired(X, off, acc, d_eta, d_dot, d_ddot):
     """``formation.follower_desired`` for one follower: leader state ``X (10,)``, offset ``(3,)``, the leader's
     acceleration ``acc (5,)`` -> desired (eta, eta_dot, eta_ddot), ``(5,)`` each. A stopped leader (every rate
@@ -282,7 +286,7 @@ def follower_desired(X, off, acc, d_eta, d_dot, d_ddot):
         d_ddot[j] = (acc[j] if moving else 0.0) + 0.0
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def current_vec(K, base, tab, cr, t):
     """``current.current_ned`` and ``current.current_rate`` of one row at time t: (V_c^n, dV_c^n/dt), six scalars.
     The paper's V (1 + eps sin(omega t)) [...] (MATH Eq. 3, ``base`` = V [...]), or row ``cr`` of a Gauss-Markov
@@ -301,7 +305,7 @@ def current_vec(K, base, tab, cr, t):
     return fac * base[0], fac * base[1], fac * base[2], rate * base[0], rate * base[1], rate * base[2]
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def profile_at(prof, z):
     """``current.profile_factor`` at depth z: (f(z), df/dz) of the profile ``prof (2, P)`` (depths, factors)."""
     n = prof.shape[1]
@@ -316,7 +320,7 @@ def profile_at(prof, z):
     return prof[1, j] + slope * (z - prof[0, j]), slope
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def current_disturbance(vx, vy, vz, gains, th, ps, out):
     """``current.disturbance`` for one vehicle in the current V_c^n = (vx, vy, vz): d = [J1 K_c J1^T V_c^n; 0; 0]."""
     ct, st, cp, sp = math.cos(th), math.sin(th), math.cos(ps), math.sin(ps)
@@ -333,7 +337,7 @@ def current_disturbance(vx, vy, vz, gains, th, ps, out):
     out[4] = 0.0
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def control(C, W, eta, ed, des, dk, has_dk, u, i):
     """``controller.control_step`` for vehicle i: u_lin into ``u[i]``, ``W[i] (5, m)`` updated in place;
     ``des (3, N, 5)`` = (eta_d, eta_dot_d, eta_ddot_d). Indexes rows, no views (the hot loop)."""
@@ -377,7 +381,7 @@ SIN, COS, NOM_MASS, NOM_LIN, NOM_QUAD, TAU_MAX, RATE_MAX, CUR_GAINS = range(8)
 FADE = 3.0  # ``hydro.FADE``: exp(-FADE U) fades the linear damping of surge, sway and yaw
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def cross_flow(Y_vv, N_rr, v, r):
     """``hydro.cross_flow``: the strip-theory cross-flow drag (Y, N) of one vehicle, in closed form."""
     if not Y_vv > 0:
@@ -394,7 +398,7 @@ def cross_flow(Y_vv, N_rr, v, r):
     return k * (g / r), k * ((f - v * g) / (r * r))
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def lift_drag(drag, lift, u, v, w):
     """``hydro.lift_drag``: the hull's drag and lift (X, Z) of one vehicle."""
     U2 = u * u + v * v + w * w
@@ -405,7 +409,7 @@ def lift_drag(drag, lift, u, v, w):
     return ca * f_d - sa * f_l, sa * f_d + ca * f_l
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def hydro_forces(m11, m22, m33, lin, quad, rest, nw, munk, st, ct, tt, nu, out):
     """``hydro.hydro_forces``: C(nu) nu + D(nu) nu + g(eta) for one vehicle (p = -r tan theta in C)."""
     u, v, w, q, r = nu[0], nu[1], nu[2], nu[3], nu[4]
@@ -422,7 +426,7 @@ def hydro_forces(m11, m22, m33, lin, quad, rest, nw, munk, st, ct, tt, nu, out):
     out[4] = yaw + (lin[4] * fade * r + n_cf) + 0.0
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def jdot_nu(ct, st, cp, sp, tt, nu, out):
     """``hydro.jdot_nu``: [J1 (omega x nu_1); 0; tan(theta) q r / cos(theta)], omega = (-r tan theta, q, r)."""
     q, r = nu[3], nu[4]
@@ -438,7 +442,7 @@ def jdot_nu(ct, st, cp, sp, tt, nu, out):
     out[4] = tt * q * r / ct
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def to_body(ct, st, cp, sp, ed, out):
     """``hydro.to_body``: nu = J^-1(eta) eta_dot."""
     a, b = cp * ed[0] + sp * ed[1], cp * ed[1] - sp * ed[0]
@@ -449,7 +453,7 @@ def to_body(ct, st, cp, sp, ed, out):
     out[4] = ed[4] * ct
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def to_ned_add(ct, st, cp, sp, nu, out):
     """out += J(eta) nu (``hydro.to_ned``)."""
     a = ct * nu[0] + st * nu[2]
@@ -460,7 +464,7 @@ def to_ned_add(ct, st, cp, sp, nu, out):
     out[4] = out[4] + nu[4] / ct
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def thrust(K, pv, eta, ed, u, prev, dt, out, w):
     """``hydro.thrust``: the linearising law on the nominal model (``hydro.linearising_tau``:
     M J^-1 [u_lin - Jdot nu] + C nu + D nu + g), then the rate limit against ``prev`` and the amplitude limit;
@@ -492,7 +496,7 @@ def thrust(K, pv, eta, ed, u, prev, dt, out, w):
     return sat
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def hydro_accel(K, pv, phase, base, tab, cr, prof, tv, ts, eta, ed, tau, t, out, w):
     """``hydro.acceleration`` on the TRUE model (plus the lumped Delta of MATH S2 when configured); the current's
     rate with a profile is f dV/dt + f'(z) z_dot V (``hydro._current_body``)."""
@@ -540,7 +544,7 @@ def hydro_accel(K, pv, phase, base, tab, cr, prof, tv, ts, eta, ed, tau, t, out,
             out[j] = out[j] + ((sa * pv[SIN, j] + ca * pv[COS, j]) - K.damping * ed[j])
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def stage_accel(K, pv, phase, base, tab, cr, prof, tv, ts, eta, ed, u, tau, t, dt, out, w, tau_i):
     """One RK4 stage's acceleration of a vehicle in mode NL, with tau held or the law re-evaluated."""
     if K.hold_tau:
@@ -551,7 +555,7 @@ def stage_accel(K, pv, phase, base, tab, cr, prof, tv, ts, eta, ed, u, tau, t, d
     return sat
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def fl_terms(K, phase, base, tab, cr, t):
     """The parts of ``plant.acceleration`` (mode FL) that every vehicle of a row shares at time t:
     sin and cos of the slow term's argument (MATH S2) and the current V_c^n(t) (Eq. 3, before any profile)."""
@@ -587,7 +591,7 @@ def fl_accel_rows(K, pv, sa, ca, cx, cy, cz, prof, u, i, rk, ie, iv, io):
         rk[i, io, 2] = rk[i, io, 2] + (ct * wb - st * ub)
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def fl_advance(K, pv, phase, base, tab, cr, prof, eta, ed, u, i0, i1, t, dt, rk):
     """``plant.plant_step`` for vehicles [i0, i1) of a row: RK4 sub-steps of one control period, in place on
     (eta, ed) ``(N, 5)``; each vehicle's arithmetic is its own, so a leader moved alone is the same bits. Stage by
@@ -632,7 +636,7 @@ def fl_advance(K, pv, phase, base, tab, cr, prof, eta, ed, u, i0, i1, t, dt, rk)
             ed[i, j] = rk[i, 9, j]
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def advance(K, pv, phase, base, tab, cr, prof, tv, ts, eta, ed, u, tau, t, dt, w, rk):
     """``hydro.hydro_step`` (mode NL): RK4 sub-steps of one control period, in place on (eta, ed);
     returns whether a re-evaluated stage was limited."""
@@ -666,7 +670,7 @@ def advance(K, pv, phase, base, tab, cr, prof, tv, ts, eta, ed, u, tau, t, dt, w
 # Per row, the loop works on row-local copies of the estimator state (``L`` below: x, P, nu, since, count,
 # hist, flags, corr, predicted, and the IMM's arrays), written back when the stretch ends.
 
-@njit(**JIT)
+@njit(**LEAF)
 def push(hist, sample, n):
     for i in range(n - 1):
         for j in range(10):
@@ -675,7 +679,7 @@ def push(hist, sample, n):
         hist[n - 1, j] = sample[j]
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def residual_correction(H, slot, corr, since, out):
     """``ResidualFamily._correction`` added to ``out``: c(tau) interpolated between the horizons."""
     j = min(max(since / slot, 1.0), float(H))
@@ -696,7 +700,7 @@ def predicted_modes(mu, M, n, cbar):
         cbar[jj] = s
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def imm_step(EL, K, xm, Pm, num, mu, oldx, x0, P0, since, interact, k, bc, rx, packet, out, w, wm, M1, tmp):
     """``IMM.step`` for one follower (mode arrays ``(n, ...)``); writes X_hat into ``out``; returns since."""
     n = K.n_modes
@@ -828,7 +832,7 @@ def kalman_step(EL, K, code, mode, x, P, nu, since, count, hist, flags, corr, pr
     return since, count
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, corr, predicted, need, z, k, bc, rx,
                   packet, leader, out, w, wm, M1, tmp):
     """One estimator step of follower f (``Estimator.step`` of the row's code; the IMM's is :func:`imm_step`, which
@@ -849,7 +853,7 @@ def follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, cor
                                          tmp)
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def chain_save(j, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx, cP, cnu, csince, cix, ciP, cinu,
                cimu, cint):
     """Copy follower f's chain state (what silent steps change: x, P, nu, since, the IMM's modes and its interaction
@@ -874,7 +878,7 @@ def chain_save(j, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx
     cint[f, j] = interact[f]
 
 
-@njit(**JIT)
+@njit(**LEAF)
 def chain_load(j, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx, cP, cnu, csince, cix, ciP, cinu,
                cimu, cint):
     """Follower f's chain state back from saved copy j (:func:`chain_save`)."""
@@ -897,7 +901,7 @@ def chain_load(j, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx
 
 # ---------------------------------------------------------------- the loop
 
-@njit(**JIT)
+@njit(**LEAF)
 def put(dst, src):
     """``dst[:] = src`` for two 1-D arrays of one size (the callers' ``reshape(-1)`` views, which never copy),
     element by element. numba's array assignment compiles, for each pair of ranks, a shape-mismatch error
