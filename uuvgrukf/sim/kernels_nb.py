@@ -33,8 +33,10 @@ Est = namedtuple("Est", "code mode trans Q R_true R_gru mode_trans Qm M")
 
 JIT = {"cache": True, "error_model": "numpy", "nogil": True}
 # the helpers allocate nothing, so they run without numba's reference counting: a compiled call increfs every array
-# it is passed (namedtuple fields included) on entry and decrefs it on return, atomically, which was 12 % of a
-# rollout of the paper's five estimators. The caller holds the references for the call's duration.
+# it is passed (namedtuple fields included) on entry and decrefs it on return, and every view (``x[f]``) is an
+# incref and a decref of its parent, all atomic: 12 % of a rollout of the paper's five estimators. The caller holds
+# the references for the call's duration, so the kernel passes whole row arrays and an index, and the views are
+# taken in the helpers (the ``*_of`` / ``*_row`` shims), where they cost nothing. It stays at 2-3 %: the row copies.
 LEAF = {**JIT, "_nrt": False}
 TWO_PI = 2.0 * np.pi
 LOG_2PI = float(np.log(2.0 * np.pi))
@@ -287,6 +289,13 @@ def follower_desired(X, off, acc, d_eta, d_dot, d_ddot):
 
 
 @njit(**LEAF)
+def desired_of(X, xi, offsets, f, acc, D, di):
+    """:func:`follower_desired` of follower f from the estimate ``X[xi]`` into ``D[:, di]`` (the views taken here,
+    without reference counts)."""
+    follower_desired(X[xi], offsets[f], acc, D[0, di], D[1, di], D[2, di])
+
+
+@njit(**LEAF)
 def current_vec(K, base, tab, cr, t):
     """``current.current_ned`` and ``current.current_rate`` of one row at time t: (V_c^n, dV_c^n/dt), six scalars.
     The paper's V (1 + eps sin(omega t)) [...] (MATH Eq. 3, ``base`` = V [...]), or row ``cr`` of a Gauss-Markov
@@ -335,6 +344,13 @@ def current_disturbance(vx, vy, vz, gains, th, ps, out):
     out[2] = ct * wb - st * ub
     out[3] = 0.0
     out[4] = 0.0
+
+
+@njit(**LEAF)
+def disturbance_of(vx, vy, vz, pv, th, ps, dk, i):
+    """:func:`current_disturbance` into ``dk[i]`` with the gains of ``pv`` (views taken here, without reference
+    counts)."""
+    current_disturbance(vx, vy, vz, pv[CUR_GAINS], th, ps, dk[i])
 
 
 @njit(**LEAF)
@@ -671,6 +687,18 @@ def advance(K, pv, phase, base, tab, cr, prof, tv, ts, eta, ed, u, tau, t, dt, w
 # hist, flags, corr, predicted, and the IMM's arrays), written back when the stretch ends.
 
 @njit(**LEAF)
+def thrust_of(K, pv, eta, ed, u, tau_s, i, dt, out, w):
+    """:func:`thrust` of vehicle i of a row (its views taken here, without reference counts)."""
+    return thrust(K, pv, eta[i], ed[i], u[i], tau_s[i], dt, out, w)
+
+
+@njit(**LEAF)
+def advance_of(K, pv, phase, base, tab, cr, prof, tv, ts, eta, ed, u, tau_s, i, t, dt, w, rk):
+    """:func:`advance` of vehicle i of a row (its views taken here, without reference counts)."""
+    return advance(K, pv, phase, base, tab, cr, prof, tv[i], ts[i], eta[i], ed[i], u[i], tau_s[i], t, dt, w, rk)
+
+
+@njit(**LEAF)
 def push(hist, sample, n):
     for i in range(n - 1):
         for j in range(10):
@@ -773,6 +801,14 @@ def imm_step(EL, K, xm, Pm, num, mu, oldx, x0, P0, since, interact, k, bc, rx, p
     return since
 
 
+@njit(**LEAF)
+def imm_row(EL, K, f, imm_x, imm_P, imm_nu, imm_mu, imm_old, imm_x0, imm_P0, since, interact, k, bc, rx, packet, xhat,
+            w, wm, M1, tmp):
+    """:func:`imm_step` of follower f on the row's arrays (its views taken here, without reference counts)."""
+    since[f] = imm_step(EL, K, imm_x[f], imm_P[f], imm_nu[f], imm_mu[f], imm_old[f], imm_x0[f], imm_P0[f], since[f],
+                        interact[f], k, bc, rx, packet, xhat[f], w, wm, M1, tmp)
+
+
 @njit(inline="always", **JIT)
 def kalman_step(EL, K, code, mode, x, P, nu, since, count, hist, flags, corr, predicted, need, z, k, bc, rx, packet,
                 out, w, wm, M1, tmp):
@@ -833,11 +869,13 @@ def kalman_step(EL, K, code, mode, x, P, nu, since, count, hist, flags, corr, pr
 
 
 @njit(**LEAF)
-def follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, corr, predicted, need, z, k, bc, rx,
-                  packet, leader, out, w, wm, M1, tmp):
-    """One estimator step of follower f (``Estimator.step`` of the row's code; the IMM's is :func:`imm_step`, which
-    the kernel calls itself, so that a configuration without it never compiles it), writing X_hat into ``out``;
-    ``bc``: the step fuses a slot (received: ``rx`` with ``packet``)."""
+def follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, corr, predicted, need, gru_z, k, bc, rx,
+                  packet, leader, xhat, w, wm, M1, tmp):
+    """One estimator step of follower f (``Estimator.step`` of the row's code; the IMM's is :func:`imm_row`, which
+    the kernel calls itself, so that a configuration without it never compiles it), writing X_hat into
+    ``xhat[f]``; ``bc``: the step fuses a slot (received: ``rx`` with ``packet``). The row's arrays come whole and
+    their views of follower f are taken here, where they cost no reference counts (``LEAF``)."""
+    out = xhat[f]
     if code == IDEAL:
         for q in range(10):
             out[q] = leader[q]
@@ -849,8 +887,8 @@ def follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, cor
             out[q] = x[f, q]
     else:
         since[f], count[f] = kalman_step(EL, K, code, mode, x[f], P[f], nu[f], since[f], count[f], hist[f], flags[f],
-                                         corr[f], predicted[f], need and bc, z, k, bc, rx, packet, out, w, wm, M1,
-                                         tmp)
+                                         corr[f], predicted[f], need and bc, gru_z[f], k, bc, rx, packet, out, w, wm,
+                                         M1, tmp)
 
 
 @njit(**LEAF)
@@ -1016,6 +1054,7 @@ def _make_kernel(FL, HAS_IMM):  # compile-time constants of the closure: numba p
         has_dk = C.compensate and PK.has_current
         # scratch
         leader = np.empty(10)
+        lead2 = leader.reshape(1, 10)  # the same memory, as a row of estimates (desired_of)
         packet = np.empty(10)
         xhat = np.empty((Fm, 10))
         des = np.empty((3, N, 5))  # eta_d, eta_dot_d, eta_ddot_d used for control
@@ -1109,7 +1148,6 @@ def _make_kernel(FL, HAS_IMM):  # compile-time constants of the closure: numba p
                             sent[b, m, q] = leader[q]
                         c_slot = m
                     for f in range(F):
-                        out = xhat[f]
                         if bc and comp and code >= KALMAN:  # the snapshot: the chain state before the broadcast step
                             chain_save(ONE, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx, cP, cnu,
                                        csince, cix, ciP, cinu, cimu, cint)
@@ -1119,24 +1157,21 @@ def _make_kernel(FL, HAS_IMM):  # compile-time constants of the closure: numba p
                             if arrival[b, mm, f] == k:
                                 ev = mm
                         fused[f] = False
-                        if ev < 0:  # the hot path, every step: follower_step's silent branch written out (inlined;
-                            # a call with this many arrays costs their reference counts, 2.6x the whole loop's time)
+                        if ev < 0:  # the hot path, every step: a silent step (no array views here: each would cost
+                            # its reference counts, atomically, every step)
                             if code == IDEAL:
                                 for q in range(10):
-                                    out[q] = leader[q]
+                                    xhat[f, q] = leader[q]
                             elif code == HOLD:
                                 for q in range(10):
-                                    out[q] = x[f, q]
+                                    xhat[f, q] = x[f, q]
                             elif HAS_IMM and code == IMM:
-                                since[f] = imm_step(EL, K, imm_x[f], imm_P[f], imm_nu[f], imm_mu[f], imm_old[f],
-                                                    imm_x0[f], imm_P0[f], since[f], interact[f], k, off, off, packet,
-                                                    out, w, wm, M1, tmp)
+                                imm_row(EL, K, f, imm_x, imm_P, imm_nu, imm_mu, imm_old, imm_x0, imm_P0, since,
+                                        interact, k, off, off, packet, xhat, w, wm, M1, tmp)
                                 interact[f] = False
                             else:
-                                since[f], count[f] = kalman_step(EL, K, code, mode, x[f], P[f], nu[f], since[f],
-                                                                 count[f], hist[f], flags[f], corr[f], predicted[f],
-                                                                 False, gru_z[f], k, False, False, packet, out, w, wm,
-                                                                 M1, tmp)
+                                follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, corr,
+                                              predicted, off, gru_z, k, off, off, packet, leader, xhat, w, wm, M1, tmp)
                             continue
                         km = bstep[ev]
                         rx = received[b, km, f]
@@ -1162,13 +1197,12 @@ def _make_kernel(FL, HAS_IMM):  # compile-time constants of the closure: numba p
                             fuse = j == jf
                             rj = rx and fuse
                             if HAS_IMM and code == IMM:
-                                since[f] = imm_step(EL, K, imm_x[f], imm_P[f], imm_nu[f], imm_mu[f], imm_old[f],
-                                                    imm_x0[f], imm_P0[f], since[f], interact[f], j, fuse, rj, packet,
-                                                    out, w, wm, M1, tmp)
+                                imm_row(EL, K, f, imm_x, imm_P, imm_nu, imm_mu, imm_old, imm_x0, imm_P0, since,
+                                        interact, j, fuse, rj, packet, xhat, w, wm, M1, tmp)
                                 interact[f] = fuse
                             else:
                                 follower_step(EL, K, code, mode, f, x, P, nu, since, count, hist, flags, corr,
-                                              predicted, gru_need[f], gru_z[f], j, fuse, rj, packet, leader, out, w,
+                                              predicted, gru_need[f], gru_z, j, fuse, rj, packet, leader, xhat, w,
                                               wm, M1, tmp)
                             if fuse and not naive:
                                 chain_save(ZERO, f, x, P, nu, since, imm_x, imm_P, imm_nu, imm_mu, interact, cx, cP,
@@ -1189,23 +1223,22 @@ def _make_kernel(FL, HAS_IMM):  # compile-time constants of the closure: numba p
                     acc5[j] = des[2, 0, j]
                 if not lead:
                     for f in range(F):
-                        o = offsets[f]
-                        follower_desired(xhat[f], o, acc5, des[0, f + 1], des[1, f + 1], des[2, f + 1])
+                        desired_of(xhat, f, offsets, f, acc5, des, f + 1)
                         if code == IDEAL:  # X_hat is the leader: the same numbers
                             for j in range(5):
                                 tru[0, f, j] = des[0, f + 1, j]
                                 tru[1, f, j] = des[1, f + 1, j]
                                 tru[2, f, j] = des[2, f + 1, j]
                         else:
-                            follower_desired(leader, o, acc5, tru[0, f], tru[1, f], tru[2, f])
+                            desired_of(lead2, ZERO, offsets, f, acc5, tru, f)
                 if has_dk:
                     wx, wy, wz, _, _, _ = current_vec(PK, base, tab, cr, t)
                     for i in range(i_lo, i_hi):
                         if PK.has_profile:
                             gz = profile_at(prof, eta[i, 2])[0]
-                            current_disturbance(gz * wx, gz * wy, gz * wz, pv[CUR_GAINS], eta[i, 3], eta[i, 4], dk[i])
+                            disturbance_of(gz * wx, gz * wy, gz * wz, pv, eta[i, 3], eta[i, 4], dk, i)
                         else:
-                            current_disturbance(wx, wy, wz, pv[CUR_GAINS], eta[i, 3], eta[i, 4], dk[i])
+                            disturbance_of(wx, wy, wz, pv, eta[i, 3], eta[i, 4], dk, i)
                 if not lead:  # the leader's command, from its pass
                     for j in range(5):
                         u[0, j] = l_u[g, kk, j]
@@ -1289,12 +1322,12 @@ def _make_kernel(FL, HAS_IMM):  # compile-time constants of the closure: numba p
                         for j in range(5):
                             r_tau[r, k, 0, j] = tau_s[0, j]
                 for i in range(i_lo, i_hi):
-                    sat = thrust(PK, pv, eta[i], ed[i], u[i], tau_s[i], dt, tau, hw)
+                    sat = thrust_of(PK, pv, eta, ed, u, tau_s, i, dt, tau, hw)
                     for j in range(5):
                         tau_s[i, j] = tau[j]
                     if step:
-                        sat |= advance(PK, pv, phase_b, base, tab, cr, prof, tv[i], ts[i], eta[i], ed[i], u[i],
-                                       tau_s[i], t, dt, hw, rk)
+                        sat |= advance_of(PK, pv, phase_b, base, tab, cr, prof, tv, ts, eta, ed, u, tau_s, i, t, dt,
+                                          hw, rk)
                     if lead:
                         l_sat[g, kk] = sat
                         for j in range(5):
