@@ -61,7 +61,8 @@ Inputs = namedtuple("Inputs", "broadcast bindex received noise gru_z gru_need ar
 # the leader of each group of rows that share one: per row its group; per group the state carried from stretch
 # to stretch (eta0, ed0, the RBF weights W, the thrust tau_s) and, over a stretch, the tables the followers' pass
 # reads: eta, ed (G, L + 1, 5) at each step and its end, the command u, the thrust tau (G, L, 5), the limit flag sat
-Lead = namedtuple("Lead", "group eta0 ed0 W tau_s eta ed u tau sat")
+# (G, L), and in mode FL the plant's time-only terms ft (G, L, 3 substeps, 5) (kernels_nb.stage_terms)
+Lead = namedtuple("Lead", "group eta0 ed0 W tau_s eta ed u tau sat ft")
 Acc = namedtuple("Acc", "af ai offs min_sep sat_n min_z")  # the two blocks of uuvgrukf.analysis.stream, slot offsets
 Rec = namedtuple("Rec", "save_idx eta eta_dot eta_d eta_dot_d u_lin tau saturated hat extra")
 
@@ -287,9 +288,10 @@ class Prepared:
 
     def _lead(self, group: np.ndarray, first: np.ndarray, steps: int) -> Lead:
         st, G = self.state, first.size
+        fl, n = self.plant_k.mode == 0, self.plant_k.substeps
         return Lead(_c(group, np.int64), _c(st.eta[first, 0]), _c(st.eta_dot[first, 0]), _c(st.W[first, 0]),
                     _c(st.tau[first, 0]), _empty(G, steps + 1, 5), _empty(G, steps + 1, 5), _empty(G, steps, 5),
-                    _empty(G, steps, 5), np.zeros((G, steps), bool))
+                    _empty(G, steps, 5), np.zeros((G, steps), bool), _empty(G, steps if fl else 0, 3 * n, 5))
 
     def run(self, progress: Callable[[int], None] | None = None) -> float:
         """The whole rollout; returns the seconds spent in the first (compiling) call.
@@ -305,7 +307,8 @@ class Prepared:
         kern = nb.kernel(self.plant_k.mode == 0, bool((self.est.code == nb.IMM).any()))
         group, first = self.leader_groups()
         G = first.size
-        span = int(max(1, min(T, LEAD_BYTES // (G * 8 * 21))))
+        per_step = 21 + (15 * self.plant_k.substeps if self.plant_k.mode == 0 else 0)  # float64s per group-step
+        span = int(max(1, min(T, LEAD_BYTES // (G * 8 * per_step))))
         lead = self._lead(group, first, span)
         args = (self.sim, self.ctrl, self.plant_k, self.plant_a, self.est, self.est_k, self.state, self.inputs,
                 self.acc, self.rec, lead)
