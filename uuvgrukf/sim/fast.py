@@ -30,8 +30,9 @@ from __future__ import annotations
 import heapq
 import itertools
 import logging
+import threading
 import time
-from collections import namedtuple
+from collections import deque, namedtuple
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 
@@ -348,14 +349,28 @@ class Prepared:
             return [pool.submit(kern, part, k0, k1, lk0, which, int(b0), int(b1), *args) for b0, b1 in parts]
 
         n_free = max(1, n // 2)  # threads for the rows without stops, when GRU rows stop
+        lock = threading.Lock()
+
+        def drain(queue, k0, k1, lk0):
+            """Run the row blocks of ``queue`` until it is empty (the free rows' work, shared by whichever threads
+            take it: the pool's, and this one once its GRU rows are through the span)."""
+            while True:
+                with lock:
+                    if not queue:
+                        return
+                    b0, b1 = queue.popleft()
+                kern(nb.FOLLOWERS, k0, k1, lk0, free, b0, b1, *args)
         try:
             a = heapq.heappop(heap)
             while a < T:
                 s0, s1 = a, min(T, a + span)
                 for fut in blocks(first, s0, s1, s0, nb.LEADER):
                     fut.result()
-                # the rows without stops hold n // 2 of the threads for the span; the GRU rows take the rest
-                background = blocks(free, s0, s1, s0, threads=n_free, queued=False) if free.size else []
+                # the rows without stops hold n // 2 of the threads for the span, in small blocks; the GRU rows
+                # take the rest, and their thread joins the others once they are through
+                queue = deque(row_blocks(free.size, n)) if free.size else deque()
+                background = ([pool.submit(drain, queue, s0, s1, s0) for _ in range(n_free)]
+                              if queue and pool is not None else [])
                 while a < s1:
                     if self.decides and self.inputs.broadcast[a]:
                         self.decide(a)
@@ -376,6 +391,7 @@ class Prepared:
                     if progress is not None:
                         progress(b)
                     a = heapq.heappop(heap)
+                drain(queue, s0, s1, s0)
                 for fut in background:
                     fut.result()
         finally:
