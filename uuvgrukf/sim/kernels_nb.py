@@ -37,7 +37,7 @@ JIT = {"cache": True, "error_model": "numpy", "nogil": True}
 # incref and a decref of its parent, all atomic: 12 % of a rollout of the paper's five estimators. The caller holds
 # the references for the call's duration, so the kernel passes whole row arrays and an index, and the views are
 # taken in the helpers (the ``*_of`` / ``*_row`` shims), where they cost nothing. It stays at 2-3 %: the row copies.
-LEAF = {**JIT, "_nrt": False}
+LEAF = {**JIT, "_nrt": False, "no_cpython_wrapper": True, "no_cfunc_wrapper": True}  # called from compiled code only
 TWO_PI = 2.0 * np.pi
 LOG_2PI = float(np.log(2.0 * np.pi))
 
@@ -53,8 +53,15 @@ SW_SAT, SW_TANH, SW_SIGN = 0, 1, 2
 
 @njit(inline="always", **JIT)
 def wrap(a):
-    """``kinematics.wrap_angle``."""
-    return (a + np.pi) % TWO_PI - np.pi
+    """``kinematics.wrap_angle``: ``(a + pi) % 2 pi - pi`` with Python's modulo written out for a positive divisor
+    (fmod, then the divisor added to a negative remainder, and +0 for a zero one), the same bits without numba's
+    floor-division helper."""
+    m = np.fmod(a + np.pi, TWO_PI)
+    if m < 0.0:
+        m += TWO_PI
+    elif m == 0.0:
+        m = 0.0
+    return m - np.pi
 
 
 # ---------------------------------------------------------------- kinematics (kernels/kinematics.py, kalman.py)
@@ -125,14 +132,19 @@ def mean(x, nu, trans, dt, out, w):
 
 @njit(**LEAF)
 def predict_cov(P, dt, Q, M1):
-    """P <- A P A^T + Q (``kalman.predict_covariance``) with A = [[I, dt I], [0, I]], in place; M1 scratch."""
-    for i in range(10):
+    """P <- A P A^T + Q (``kalman.predict_covariance``) with A = [[I, dt I], [0, I]], in place; M1 scratch. The
+    blocks in loops of their own, without a branch inside (the same operations in the same order)."""
+    for i in range(5):
         for j in range(10):
-            M1[i, j] = P[i, j] + dt * P[i + 5, j] if i < 5 else P[i, j]
-    for i in range(10):
+            M1[i, j] = P[i, j] + dt * P[i + 5, j]
+    for i in range(5, 10):
         for j in range(10):
-            v = M1[i, j] + dt * M1[i, j + 5] if j < 5 else M1[i, j]
-            P[i, j] = v + Q[i, j]
+            M1[i, j] = P[i, j]
+    for i in range(10):
+        for j in range(5):
+            P[i, j] = (M1[i, j] + dt * M1[i, j + 5]) + Q[i, j]
+        for j in range(5, 10):
+            P[i, j] = M1[i, j] + Q[i, j]
 
 
 @njit(**LEAF)
