@@ -30,7 +30,6 @@ from __future__ import annotations
 import heapq
 import itertools
 import logging
-import threading
 import time
 from collections import deque, namedtuple
 from collections.abc import Callable, Sequence
@@ -337,28 +336,26 @@ class Prepared:
         compile_s = time.perf_counter() - t0
         pool = ThreadPoolExecutor(n) if n > 1 and B > 1 else None
 
-        def blocks(which, k0, k1, lk0, part=nb.FOLLOWERS, threads=n, queued=True):
-            """Run rows ``which`` over [k0, k1) here (one thread) or on the pool: :func:`row_blocks` for
-            ``threads``, or exactly ``threads`` equal blocks (``queued=False``: they hold that many of the pool's
-            threads, the rest stay free); returns their futures."""
-            if pool is None or which.size < 2 or (threads < 2 and queued):
+        def blocks(which, k0, k1, lk0, part=nb.FOLLOWERS, threads=n):
+            """Run rows ``which`` over [k0, k1) here (one thread) or on the pool in the :func:`row_blocks` of
+            ``threads``; returns their futures."""
+            if pool is None or which.size < 2 or threads < 2:
                 kern(part, k0, k1, lk0, which, 0, which.size, *args)
                 return []
-            parts = (row_blocks(which.size, threads) if queued else
-                     list(itertools.pairwise(np.linspace(0, which.size, min(threads, which.size) + 1).astype(int))))
-            return [pool.submit(kern, part, k0, k1, lk0, which, int(b0), int(b1), *args) for b0, b1 in parts]
+            return [pool.submit(kern, part, k0, k1, lk0, which, b0, b1, *args)
+                    for b0, b1 in row_blocks(which.size, threads)]
 
         n_free = max(1, n // 2)  # threads for the rows without stops, when GRU rows stop
-        lock = threading.Lock()
 
         def drain(queue, k0, k1, lk0):
             """Run the row blocks of ``queue`` until it is empty (the free rows' work, shared by whichever threads
-            take it: the pool's, and this one once its GRU rows are through the span)."""
+            take it: the pool's, and this one once its GRU rows are through the span; a deque's popleft is
+            atomic)."""
             while True:
-                with lock:
-                    if not queue:
-                        return
+                try:
                     b0, b1 = queue.popleft()
+                except IndexError:
+                    return
                 kern(nb.FOLLOWERS, k0, k1, lk0, free, b0, b1, *args)
         try:
             a = heapq.heappop(heap)

@@ -595,15 +595,14 @@ def fl_terms(K, phase, base, tab, cr, t):
 
 
 @njit(**LEAF)
-def stage_terms(K, phase, base, tab, cr, t, ft, g, kk, q, tmode):
-    """:func:`fl_terms` at time t for stage ``q`` of step ``kk`` of group ``g``: computed (``tmode`` 0), computed
-    and stored in the leader's table ``ft (G, L, 3 substeps, 5)`` (1: the leader's pass), or read from it (2: the
-    followers' pass; rows of a group share phase and current, so these are the same bits)."""
-    if tmode == 2:
+def stage_terms(K, phase, base, tab, cr, t, ft, g, kk, q, read):
+    """:func:`fl_terms` at time t for stage ``q`` of step ``kk`` of group ``g``: computed and stored in the
+    leader's table ``ft (G, L, 3 substeps, 5)`` (the leader's pass), or ``read`` from it (the followers' pass; rows
+    of a group share phase and current, so these are the same bits)."""
+    if read:
         return ft[g, kk, q, 0], ft[g, kk, q, 1], ft[g, kk, q, 2], ft[g, kk, q, 3], ft[g, kk, q, 4]
     sa, ca, cx, cy, cz = fl_terms(K, phase, base, tab, cr, t)
-    if tmode == 1:
-        ft[g, kk, q, 0], ft[g, kk, q, 1], ft[g, kk, q, 2], ft[g, kk, q, 3], ft[g, kk, q, 4] = sa, ca, cx, cy, cz
+    ft[g, kk, q, 0], ft[g, kk, q, 1], ft[g, kk, q, 2], ft[g, kk, q, 3], ft[g, kk, q, 4] = sa, ca, cx, cy, cz
     return sa, ca, cx, cy, cz
 
 
@@ -633,12 +632,12 @@ def fl_accel_rows(K, pv, sa, ca, cx, cy, cz, prof, u, i, rk, ie, iv, io):
 
 
 @njit(**LEAF)
-def fl_advance(K, pv, phase, base, tab, cr, prof, eta, ed, u, i0, i1, t, dt, rk, ft, g, kk, tmode):
+def fl_advance(K, pv, phase, base, tab, cr, prof, eta, ed, u, i0, i1, t, dt, rk, ft, g, kk, read):
     """``plant.plant_step`` for vehicles [i0, i1) of a row: RK4 sub-steps of one control period, in place on
     (eta, ed) ``(N, 5)``; each vehicle's arithmetic is its own, so a leader moved alone is the same bits. Stage by
     stage over the vehicles, so the shared terms are computed once per stage, and, through :func:`stage_terms`,
-    once per group of rows sharing a leader (the leader's pass tabulates them in ``ft``, ``tmode`` 1; the
-    followers' pass reads them, 2).
+    once per group of rows sharing a leader (the leader's pass tabulates them in ``ft``; the followers' pass
+    ``read`` them).
     Rows of ``rk (N, 10, 5)``: 0 k1v, 1 k2x, 2 k2v, 3 k3x, 4 k3v, 5 k4x, 6 k4v, 7 stage eta, 8 eta, 9 eta_dot."""
     n = K.substeps
     h = dt / n
@@ -648,13 +647,13 @@ def fl_advance(K, pv, phase, base, tab, cr, prof, eta, ed, u, i0, i1, t, dt, rk,
             rk[i, 9, j] = ed[i, j]
     for s in range(n):
         ti = t + s * h
-        sa, ca, cx, cy, cz = stage_terms(K, phase, base, tab, cr, ti, ft, g, kk, 3 * s, tmode)
+        sa, ca, cx, cy, cz = stage_terms(K, phase, base, tab, cr, ti, ft, g, kk, 3 * s, read)
         for i in range(i0, i1):
             fl_accel_rows(K, pv, sa, ca, cx, cy, cz, prof, u, i, rk, 8, 9, 0)
             for j in range(5):
                 rk[i, 1, j] = rk[i, 9, j] + 0.5 * h * rk[i, 0, j]
                 rk[i, 7, j] = rk[i, 8, j] + 0.5 * h * rk[i, 9, j]
-        sa, ca, cx, cy, cz = stage_terms(K, phase, base, tab, cr, ti + 0.5 * h, ft, g, kk, 3 * s + 1, tmode)
+        sa, ca, cx, cy, cz = stage_terms(K, phase, base, tab, cr, ti + 0.5 * h, ft, g, kk, 3 * s + 1, read)
         for i in range(i0, i1):
             fl_accel_rows(K, pv, sa, ca, cx, cy, cz, prof, u, i, rk, 7, 1, 2)
             for j in range(5):
@@ -665,7 +664,7 @@ def fl_advance(K, pv, phase, base, tab, cr, prof, eta, ed, u, i0, i1, t, dt, rk,
             for j in range(5):
                 rk[i, 5, j] = rk[i, 9, j] + h * rk[i, 4, j]
                 rk[i, 7, j] = rk[i, 8, j] + h * rk[i, 3, j]
-        sa, ca, cx, cy, cz = stage_terms(K, phase, base, tab, cr, ti + h, ft, g, kk, 3 * s + 2, tmode)
+        sa, ca, cx, cy, cz = stage_terms(K, phase, base, tab, cr, ti + h, ft, g, kk, 3 * s + 2, read)
         for i in range(i0, i1):
             fl_accel_rows(K, pv, sa, ca, cx, cy, cz, prof, u, i, rk, 7, 5, 6)
             for j in range(5):
@@ -976,7 +975,6 @@ def put(dst, src):
         dst[i] = src[i]
 
 
-
 # the accumulator fields in the order of the slot offsets ``offs`` the driver passes (uuvgrukf.analysis.stream.LAYOUT)
 ACC_ORDER = ("last_out", "max_after", "sumsq", "jit_max", "jit_sumsq", "prev_e", "d_sumsq", "d_max", "bp_sum",
              "bp_max", "bp_n", "prev_d", "last_rx", "ph_pos_sumsq", "ph_pos_max", "ph_est_sumsq", "ph_est_max", "ph_n",
@@ -1110,7 +1108,7 @@ def _make_kernel(FL, HAS_IMM):  # compile-time constants of the closure: numba p
         af, ai, offs = A.af, A.ai, A.offs
         min_sep, sat_n, min_z = A.min_sep, A.sat_n, A.min_z
         l_eta, l_ed, l_u, l_tau, l_sat, l_ft = LD.eta, LD.ed, LD.u, LD.tau, LD.sat, LD.ft
-        tmode = ONE if lead else ONE + ONE  # the time-only plant terms: the leader's pass tabulates them
+        read = not lead  # the time-only plant terms: the leader's pass tabulates them, the followers' pass reads them
         # row-local copies of the small shared parameter arrays: views of shared arrays inside the loop would
         # touch their reference counts from every thread at once
         pv = PA.pv.copy()
@@ -1333,7 +1331,7 @@ def _make_kernel(FL, HAS_IMM):  # compile-time constants of the closure: numba p
                 if FL:  # mode FL: u_lin applied exactly, nothing saturates
                     if step:
                         fl_advance(PK, pv, phase_b, base, tab, cr, prof, eta, ed, u, i_lo, i_hi, t, dt, rk3, l_ft,
-                                   g, kk, tmode)
+                                   g, kk, read)
                     if r >= 0:
                         for i in range(N):
                             r_sat[r, k, i] = False
